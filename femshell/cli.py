@@ -1,4 +1,4 @@
-"""Command line: ``femshell run [SCENE] [--out DIR] [--resume]``, ``femshell check SCENE``, ...
+"""Command line: ``femshell run [SCENE] [--out DIR] [--resume]``, ``femshell render DIR``, ...
 
 Every error a user can cause (a bad scene, an output folder in use, a step that does not converge)
 ends with one clear line on stderr and a non-zero exit code, never a traceback; whatever was already
@@ -8,13 +8,14 @@ computed stays on disk.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import signal
 import sys
 from pathlib import Path
 
 from . import __version__
-from .rundir import RunDirError
+from .rundir import RunDirError, write_atomic
 from .scene import SceneError, default_scene_path, load_scene, packaged_scenes, scene_to_toml
 
 EXIT_USAGE = 2
@@ -44,9 +45,92 @@ def _cmd_run(args) -> int:
 
     scene = load_scene(_resolve_scene_path(args.scene))
     out = Path(args.out) if args.out else Path("runs") / scene.name
-    signal.signal(signal.SIGTERM, _on_signal)
-    summary = run_scene(scene, out, resume=args.resume, overwrite=args.overwrite)
+    previous = signal.signal(signal.SIGTERM, _on_signal)  # SIGTERM ends the run as Ctrl-C does
+    try:
+        summary = run_scene(scene, out, resume=args.resume, overwrite=args.overwrite)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print(f"femshell: {summary.get('status', 'done')}; results in {out}")
+    return 0
+
+
+def _run_folder(arg: str) -> tuple[Path, dict]:
+    """The run folder ``arg`` and its summary; :class:`RunDirError` if it is not a run's folder."""
+    run_dir = Path(arg)
+    path = run_dir / "summary.json"
+    if not path.is_file():
+        what = "does not exist" if not run_dir.exists() else "has no summary.json"
+        raise RunDirError(f"{str(run_dir)!r} is not a run folder: it {what}; give the --out "
+                          "folder of a `femshell run`")
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as err:
+        raise RunDirError(f"{str(path)!r} is not valid JSON ({err}): the run folder is damaged; "
+                          "rerun the scene with --overwrite") from err
+    return run_dir, summary
+
+
+def _renders(run_dir: Path) -> list[Path]:
+    """Off-screen renders of every saved step of ``run_dir``; ``[]`` (with a message) if impossible.
+
+    Parameters
+    ----------
+    run_dir
+        A run folder with ``shell.pvd``, the VTK series written with ``[outputs] vtk = true``.
+
+    Returns
+    -------
+    list of Path
+        One PNG per saved step in ``run_dir / "renders"``; empty when this machine cannot render
+        off screen (the message on stderr says how to fix it).
+    """
+    from .render import render_run
+
+    try:
+        return render_run(run_dir)
+    except RuntimeError as err:  # no off-screen OpenGL context here
+        print(f"femshell: renders skipped: {err}", file=sys.stderr)
+        return []
+
+
+def _record_outputs(run_dir: Path, summary: dict, written: list[Path]) -> None:
+    """Add the files written to ``summary.json``'s ``outputs_written`` (relative to the run)."""
+    names = summary.setdefault("outputs_written", [])
+    for p in written:
+        name = Path(p).relative_to(run_dir).as_posix()
+        if name not in names:
+            names.append(name)
+    write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+
+
+def _cmd_render(args) -> int:
+    """(Re)write the figures and off-screen renders of an existing run folder."""
+    run_dir, summary = _run_folder(args.dir)
+    has_series = (run_dir / "shell.pvd").is_file()
+    if args.renders_only and not has_series:
+        raise RunDirError(f"{str(run_dir)!r} has no shell.pvd, so there is nothing to render: "
+                          "renders need [outputs] vtk = true in the scene (rerun it with "
+                          "--overwrite), or drop --renders-only to write the figures")
+    written: list[Path] = []
+    try:
+        if not args.renders_only:
+            from .figures import figures_for_run
+
+            written += figures_for_run(run_dir)
+        if not args.figures_only:
+            if has_series:
+                written += _renders(run_dir)
+            else:
+                print(f"femshell: no renders: {run_dir} has no shell.pvd; renders need "
+                      "[outputs] vtk = true in the scene (figures only)", file=sys.stderr)
+    except (ValueError, KeyError, OSError) as err:  # a damaged or foreign file in the folder
+        raise RunDirError(f"cannot draw the run in {str(run_dir)!r}: {err}; its files may be "
+                          "damaged: rerun the scene with --overwrite") from err
+    if written:
+        _record_outputs(run_dir, summary, written)
+    for p in written:
+        print(p)
+    print(f"femshell: {len(written)} file(s) written in {run_dir}", file=sys.stderr)
     return 0
 
 
@@ -79,6 +163,17 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true",
                      help="replace the results already in --out")
     run.set_defaults(func=_cmd_run)
+
+    render = sub.add_parser(
+        "render", help="(re)write the figures and off-screen renders of a run folder",
+        description="Write the matplotlib figures (figures/) and the off-screen pyvista renders "
+                    "of every saved step (renders/, needs the VTK series: [outputs] vtk = true) "
+                    "of the run in DIR, and print the files written.")
+    render.add_argument("dir", metavar="DIR", help="a run folder (the --out of femshell run)")
+    only = render.add_mutually_exclusive_group()
+    only.add_argument("--figures-only", action="store_true", help="write the figures only")
+    only.add_argument("--renders-only", action="store_true", help="write the renders only")
+    render.set_defaults(func=_cmd_render)
 
     check = sub.add_parser("check", help="validate a scene and print it with every default")
     check.add_argument("scene", nargs="?", help="scene file (TOML) or packaged scene name")

@@ -9,6 +9,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from .model import EquilibriumProblem
 from .newton import NewtonFailure, newton
@@ -172,13 +173,19 @@ def tangent_predictor(model, constraints, x):
     K = model.tangent(x)
     x_g = constraints.expand(constraints.restrict(x))
     rhs = -constraints.reduce_vector(K @ (x_g - x))
-    dy = factorize(model.reduce_tangent(K, constraints)).solve(rhs)
-    return x_g + constraints.Z @ dy
+    K_y = model.reduce_tangent(K, constraints)
+    try:
+        factor = factorize(K_y)
+    except np.linalg.LinAlgError:
+        # a wrinkled state's tangent is (nearly) singular: rotating the pattern costs no energy.
+        # A small Levenberg-Marquardt shift (1e-8 diag K) pins that zero mode.
+        factor = factorize((K_y + 1e-8 * sp.diags(np.abs(K_y.diagonal()))).tocsr())
+    return x_g + constraints.Z @ factor.solve(rhs)
 
 
 def indent(model, constraints, pressurized_state, depths, kind="point", punch_radius=None,
            initial_step=0.25, min_step=1e-4, max_step=1.0, start=None, on_step=None,
-           **newton_options):
+           follower=None, **newton_options):
     r"""Indent the pressurized cap by ``δ`` in adaptive steps, saving the states at ``depths``.
 
     Each step prescribes the indenter's ``W`` values ``x_p - δ s`` (``x_p`` the pressurized
@@ -204,6 +211,14 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     on_step : callable, optional
         Called after each converged step as ``on_step(record, x)`` with the record
         (``stage, delta, force, energy, newton_iterations, residual, wall_s, saved, next_step``).
+    follower : object, optional
+        Follows the path past instabilities (:class:`femshell.wrinkling.BranchFollower`): its
+        ``solve(cons, guess, **newton_options)`` returns ``(x, iterations, residual, energy)``
+        for each step (instead of damped Newton), and ``after_step(cons, delta, x)`` returns
+        the state to keep -- ``x`` itself, or the minimum reached from it after perturbing a
+        saddle -- and the columns it adds to the record (its ``energy`` and
+        ``extra_iterations`` update the step's).  After a perturbed step the next predictor is
+        the tangent one (a secant through a branch switch would extrapolate the jump).
 
     Returns
     -------
@@ -242,8 +257,14 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
             guess = x + (x - prev[1]) * (d_new - delta) / (delta - prev[0])
         t0 = time.perf_counter()
         try:
-            result = newton(EquilibriumProblem(model, cons), cons.restrict(guess),
-                            **newton_options)
+            if follower is None:
+                result = newton(EquilibriumProblem(model, cons), cons.restrict(guess),
+                                **newton_options)
+                x_new, iterations = cons.expand(result.state), result.iterations
+                residual, energy = result.residual, result.energy
+            else:
+                x_new, iterations, residual, energy = follower.solve(cons, guess,
+                                                                     **newton_options)
         except NewtonFailure as err:
             step = 0.5 * (d_new - delta)
             log.warning("indent: step to delta = %.6g failed (%s); halving the step to %.3g",
@@ -255,18 +276,31 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
                     "converged step is saved. Try a smaller [solver] min_step or initial_step, "
                     "more [solver] max_iter, or a finer mesh", state=x, delta=delta) from err
             continue
-        x_new = cons.expand(result.state)
+        extra, kicked, switched = {}, False, None
+        if follower is not None:
+            x_kept, extra = follower.after_step(cons, d_new, x_new)
+            kicked = x_kept is not x_new
+            x_new = x_kept
+            energy = extra.pop("energy", energy)
+            iterations_total = iterations + extra.pop("extra_iterations", 0)
+            switched = extra.pop("switched_delta", None)
+            if switched is not None:   # the follower left the branch at a shallower depth
+                switched_from, d_new = d_new, switched
+        else:
+            iterations_total = iterations
         record = dict(stage="indent", delta=d_new, force=model.reaction_force(x_new, s),
-                      energy=result.energy, newton_iterations=result.iterations,
-                      residual=result.residual, wall_s=time.perf_counter() - t0,
-                      saved=d_new == target)
-        grown = result.iterations <= 4
-        slow = result.iterations > 10
+                      energy=energy, newton_iterations=iterations_total,
+                      residual=residual, wall_s=time.perf_counter() - t0,
+                      saved=d_new == target, **extra)
+        grown = iterations <= 4
+        slow = iterations > 10
         taken = d_new - delta
         next_step = min(max_step, 1.5 * taken) if grown else (0.7 * taken if slow else taken)
         step = max(next_step if d_new != target else max(step, next_step), min_step)
+        if switched is not None:       # short steps while the wrinkles grow from ~0
+            step = max(min(initial_step, 0.25 * (switched_from - switched)), min_step)
         record["next_step"] = step
-        prev, delta, x = (delta, x), d_new, x_new
+        prev, delta, x = (None if kicked else (delta, x)), d_new, x_new
         log.info("indent: delta %.5g  force %.8g  newton %d  residual %.1e  %.2f s%s",
                  delta, record["force"], record["newton_iterations"], record["residual"],
                  record["wall_s"], "  (saved)" if record["saved"] else "")

@@ -126,6 +126,14 @@ def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
     if done and float(done[-1]["load"]) == 1.0:
         log.info("resume: pressurized state read from step %s", done[-1]["step"])
         return run.load_state(int(done[-1]["step"]))["state"]
+    steps, y0 = scene.solver.pressure_steps, None
+    if done:  # resume mid-ramp: the remaining load factors (as pressurize makes them), from
+        # the last converged one, so that the ramp's rows and states are the clean run's
+        last = float(done[-1]["load"])
+        steps = [f for f in np.arange(1, steps + 1) / steps if f > last]
+        y0 = constraints.restrict(run.load_state(int(done[-1]["step"]))["state"])
+        log.info("resume: pressurization continues from load %g (step %s)", last,
+                 done[-1]["step"])
     t0 = time.perf_counter()
 
     def on_step(record, x):
@@ -134,7 +142,7 @@ def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
                           newton_iterations=record["newton_iterations"],
                           residual=record["residual"], wall_s=record["wall_s"]), state=x)
 
-    result = pressurize(model, constraints, pressure_steps=scene.solver.pressure_steps,
+    result = pressurize(model, constraints, pressure_steps=steps, y0=y0,
                         on_step=on_step, **_newton_options(scene))
     timings["pressurize_s"] = time.perf_counter() - t0
     run.write_summary(timings=timings)
@@ -150,7 +158,9 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
         last = rows[-1]
         start = dict(delta=float(last["delta"]), state=run.load_state(int(last["step"]))["state"],
                      step=float(last["next_step"]))
-        if len(rows) > 1:
+        if str(last.get("perturbed")) in ("True", "1", "true"):
+            pass        # the step after a perturbed one uses the tangent predictor (as indent)
+        elif len(rows) > 1:
             start.update(previous_delta=float(rows[-2]["delta"]),
                          previous_state=run.load_state(int(rows[-2]["step"]))["state"])
         else:
@@ -158,21 +168,57 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
         log.info("resume: indentation continues from delta = %g", start["delta"])
     t0 = time.perf_counter()
     outputs = StepOutputs(scene, run, model, constraints)
+    follower = _follower(scene, run, model, constraints, x_p, rows)
 
     def on_step(record, x):
         record = dict(record, load=1.0)
-        record.update(outputs.stability(record, x))
+        if follower is None:
+            record.update(outputs.stability(record, x))
         run.add_step(record, state=x)
+        if follower is not None and follower.onset is not None \
+                and run.summary.get("onset") != follower.onset:
+            run.write_summary(onset=follower.onset)
         if record.get("saved"):
             outputs.saved_step(record, x)
 
     indent(model, constraints, x_p, scene.indenter.depths, kind=scene.indenter.kind,
            punch_radius=scene.indenter.radius or None, initial_step=scene.solver.initial_step,
            min_step=scene.solver.min_step, max_step=scene.solver.max_step, start=start,
-           on_step=on_step, **_newton_options(scene))
+           on_step=on_step, follower=follower, **_newton_options(scene))
     timings["indent_s"] = timings.get("indent_s", 0.0) + time.perf_counter() - t0
     run.write_summary(timings=timings)
     outputs.finish()
+
+
+def _follower(scene, run, model, constraints, x_p, rows):
+    """The :class:`femshell.wrinkling.BranchFollower` of a ``[wrinkling] follow`` scene (None
+    otherwise), with its branch, last stable steps and onset restored from the run folder on
+    resume."""
+    if not scene.wrinkling.follow:
+        return None
+    from .wrinkling import BranchFollower
+
+    w = scene.wrinkling
+    state = dict(axisymmetric=True, stable=None, previous_stable=None)
+    if rows:
+        state["axisymmetric"] = all(r.get("branch", "axisymmetric") == "axisymmetric"
+                                    and str(r.get("negative_eigenvalues", "0")) in ("0", "")
+                                    for r in rows)
+        if state["axisymmetric"]:
+            stable = [(float(r["delta"]), run.load_state(int(r["step"]))["state"])
+                      for r in rows[-2:]]
+            state["stable"] = stable[-1]
+            state["previous_stable"] = stable[0] if len(stable) > 1 else (0.0, x_p)
+    run.write_summary(wrinkling=dict(follow=True, locate_onset=w.locate_onset,
+                                     onset_tol=w.onset_tol, imperfection=w.imperfection,
+                                     amplitude=w.amplitude, seed=w.seed,
+                                     max_kicks=w.max_kicks))
+    return BranchFollower(model, constraints, x_p, kind=scene.indenter.kind,
+                          punch_radius=scene.indenter.radius or None,
+                          imperfection=w.imperfection, amplitude=w.amplitude, seed=w.seed,
+                          locate=w.locate_onset, tol=w.onset_tol, max_kicks=w.max_kicks,
+                          eigen=scene.outputs.stability, onset=run.summary.get("onset"),
+                          newton_options=_newton_options(scene), **state)
 
 
 class StepOutputs:
@@ -201,6 +247,26 @@ class StepOutputs:
 
             self.series = VtkSeries(run.path, model.mesh.p, model.mesh.t)
             self._written("shell.pvd")
+        self._catch_up()
+
+    def _catch_up(self) -> None:
+        """Resume: write the VTK step / wrinkle counts that an interruption left out.
+
+        A saved step's state and ``steps.csv`` row are written before its outputs, so a run
+        interrupted in between resumes after that step and would never write them.
+        """
+        for row in self.run.rows:
+            if row.get("stage") != "indent" or str(row.get("saved")) != "True":
+                continue
+            delta = float(row["delta"])
+            vtk = self.series is not None and not any(
+                abs(t - delta) <= 1e-12 for t, _ in self.series.entries)
+            wrinkles = self.scene.outputs.wrinkles and not any(
+                abs(float(r["delta"]) - delta) <= 1e-12 for r in self.wrinkle_rows)
+            if vtk or wrinkles:
+                log.info("resume: writing the outputs of saved delta = %g", delta)
+                state = self.run.load_state(int(row["step"]))["state"]
+                self.saved_step(row, state, vtk=vtk, wrinkles=wrinkles)
 
     def _written(self, name):
         names = self.run.summary.setdefault("outputs_written", [])
@@ -224,14 +290,14 @@ class StepOutputs:
         return {"negative_eigenvalues": negative_eigenvalue_count(K),
                 "lowest_eigenvalue": float(vals[0])}
 
-    def saved_step(self, record, x) -> None:
+    def saved_step(self, record, x, vtk=True, wrinkles=True) -> None:
         from .postprocess import point_fields, wrinkles_of_state
 
         delta = float(record["delta"])
         out = self.scene.outputs
-        if self.series is not None:
+        if vtk and self.series is not None:
             self.series.write_step(delta, point_fields(self.model, x, out.fiber))
-        if out.wrinkles:
+        if wrinkles and out.wrinkles:
             count = wrinkles_of_state(self.model, x, delta, fiber=out.fiber,
                                       sampling=out.sampling)
             self.wrinkle_rows = [r for r in self.wrinkle_rows

@@ -36,6 +36,7 @@ __all__ = [
     "MeshSpec",
     "SolverSpec",
     "Outputs",
+    "Wrinkling",
     "Scene",
     "load_scene",
     "parse_scene",
@@ -151,6 +152,19 @@ class Outputs:
 
 
 @dataclass(frozen=True)
+class Wrinkling:
+    """Following the shell past the wrinkling threshold (see :class:`femshell.wrinkling.BranchFollower`)."""
+
+    follow: bool = False
+    locate_onset: bool = True
+    onset_tol: float = 1e-3
+    imperfection: str = "mode"
+    amplitude: float = 1e-2
+    seed: int = 0
+    max_kicks: int = 3
+
+
+@dataclass(frozen=True)
 class Scene:
     """A validated scene: everything a run needs, dimensionless."""
 
@@ -160,6 +174,7 @@ class Scene:
     mesh: MeshSpec = field(default_factory=MeshSpec)
     solver: SolverSpec = field(default_factory=SolverSpec)
     outputs: Outputs = field(default_factory=Outputs)
+    wrinkling: Wrinkling = field(default_factory=Wrinkling)
     source: str | None = None
 
     @property
@@ -257,6 +272,26 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sampling": Key("str", "-", "fe", "fe | nearest", "how the MPS is sampled on rings: P1 "
                         "finite-element interpolation, or the nearest vertex (as the paper's "
                         "griddata 'nearest')", choices=("fe", "nearest")),
+    },
+    "wrinkling": {
+        "follow": Key("bool", "-", False, "true | false", "follow the shell past the wrinkling "
+                      "threshold: stability (inertia) at every indentation step, the onset "
+                      "located, the axisymmetric branch left there by an imperfection, and a "
+                      "fresh small perturbation whenever a step lands on a saddle"),
+        "locate_onset": Key("bool", "-", True, "true | false", "bisect for the onset delta_c "
+                            "and m_c between the last stable and the first unstable step "
+                            "(summary.json 'onset')"),
+        "onset_tol": Key("float", "-", 1e-3, "[1e-6, 0.1]", "relative width of the onset "
+                         "bracket", lo=1e-6, hi=0.1),
+        "imperfection": Key("str", "-", "mode", "mode | random", "perturbation that leaves a "
+                            "saddle: the lowest eigenmode(s), or seeded white noise on W",
+                            choices=("mode", "random")),
+        "amplitude": Key("float", "- (x delta)", 1e-2, "(0, 1]", "max |dW| of a perturbation, "
+                         "relative to the current depth delta", lo=0, hi=1, lo_open=True),
+        "seed": Key("int", "-", 0, "[0, 2^31)", "random seed of the perturbations (phase of a "
+                    "degenerate mode pair, or the noise)", lo=0, hi=2**31 - 1),
+        "max_kicks": Key("int", "-", 3, "[0, 20]", "perturbations per step before a saddle is "
+                         "accepted (and reported as such)", lo=0, hi=20),
     },
 }
 
@@ -445,6 +480,10 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
         raise SceneError(f"[solver] max_step = {solver.max_step} is below initial_step = "
                          f"{solver.initial_step}")
     outputs = Outputs(**_with_defaults("outputs", _section(raw, "outputs")))
+    wrinkling = Wrinkling(**_with_defaults("wrinkling", _section(raw, "wrinkling")))
+    if wrinkling.follow and indenter.kind == "none":
+        raise SceneError("[wrinkling] follow = true needs an indenter: set [indenter] kind and "
+                         "depths, or follow = false")
     if outputs.wrinkles and indenter.kind == "none":
         raise SceneError("[outputs] wrinkles = true needs an indenter: wrinkles form only under "
                          "indentation (set [indenter] kind and depths)")
@@ -466,7 +505,7 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
                 f"{max(depths)} is m_edge = 2.26 tau^(1/2) delta^(1/2) = {needed}; set m_max >= "
                 f"{needed} or m_max = \"auto\"")
     return Scene(name=top["name"], shell=shell, indenter=indenter, mesh=mesh, solver=solver,
-                 outputs=outputs, source=source)
+                 outputs=outputs, wrinkling=wrinkling, source=source)
 
 
 def edge_wave_number_estimate(tau: float, delta: float) -> int:
@@ -531,7 +570,8 @@ def scene_to_dict(scene: Scene) -> dict:
            "indenter": dataclasses.asdict(scene.indenter),
            "mesh": dataclasses.asdict(scene.mesh),
            "solver": dataclasses.asdict(scene.solver),
-           "outputs": dataclasses.asdict(scene.outputs)}
+           "outputs": dataclasses.asdict(scene.outputs),
+           "wrinkling": dataclasses.asdict(scene.wrinkling)}
     out["indenter"]["depths"] = list(scene.indenter.depths)
     return out
 

@@ -69,7 +69,8 @@ from .stability import lowest_eigenpairs, negative_eigenvalue_count
 
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
            "azimuthal_power", "wave_number", "mesh_rotation", "axisymmetry_defect", "imperfection",
-           "switch_branch", "axisymmetric_newton", "STABILITY_COLUMNS", "ASYMMETRY_TOL"]
+           "switch_branch", "axisymmetric_newton", "BranchFollower", "STABILITY_COLUMNS",
+           "ASYMMETRY_TOL"]
 
 log = logging.getLogger(__name__)
 
@@ -226,12 +227,16 @@ def _stability(model, cons, x, k, radii, eigen=True):
         vals, vecs = lowest_eigenpairs(K, k=k)   # shifted by -1e-6: K - σD is regular
         modes = cons.Z @ vecs
         m = wave_number(model, modes[:, 0], radii)
-        if negative is None:             # no inertia: signs of the eigenvalues (a zero one,
-            # of a singular tangent, counts as unstable)
-            scale = np.abs(vals).max()
-            negative = int(np.sum(vals < (1e-10 * scale if singular else 0.0)))
+    asymmetry = axisymmetry_defect(model, x)
+    if negative is None:                 # no inertia: signs of the eigenvalues.  A zero one, of
+        # a singular tangent, counts as unstable on the axisymmetric branch (a bifurcation
+        # point) but not on a wrinkled state, where rotating the pattern is a neutral mode
+        scale = np.abs(vals).max()
+        wrinkled = asymmetry > ASYMMETRY_TOL
+        threshold = (-1e-10 if wrinkled else 1e-10) * scale if singular else 0.0
+        negative = int(np.sum(vals < threshold))
     rec = dict(negative_eigenvalues=int(negative), lowest_eigenvalue=float(vals[0]),
-               lowest_wave_number=int(m), asymmetry=axisymmetry_defect(model, x),
+               lowest_wave_number=int(m), asymmetry=asymmetry,
                stability_wall_s=time.perf_counter() - t0)
     return rec, vals, modes
 
@@ -823,3 +828,246 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
              "%.1e  %.1f s", rec, result.iterations, info["energy_drop"], info["wave_number"],
              info["negative_eigenvalues"], info["asymmetry"], info["wall_s"])
     return x, info
+
+
+# --------------------------------------------------------------------------------------------
+# Following the path past the threshold
+# --------------------------------------------------------------------------------------------
+
+
+def _kick_seed(seed, delta, kick):
+    """A reproducible seed per (scene seed, depth, kick): the same on a resumed run."""
+    state = np.random.SeedSequence([int(seed), int(round(delta * 1e6)), int(kick)])
+    return int(state.generate_state(1)[0])
+
+
+class BranchFollower:
+    r"""Follow the indentation path past the wrinkling threshold (``follower`` of
+    :func:`femshell.path.indent`).
+
+    The strategy (measured on the default cap, see the module notes):
+
+    1. **On the axisymmetric branch** each step is solved by plain Newton
+       (:func:`axisymmetric_newton`, damped Newton only as a fallback), which stays on the branch
+       to round-off even past ``δ_c``; damped Newton's Levenberg--Marquardt shift would instead
+       slide off a saddle slowly, over tens of iterations.
+    2. **Stability at every step**: the inertia of the reduced tangent (and its lowest
+       eigenvalue with ``eigen=True``) and the :func:`axisymmetry_defect` of the state.
+    3. **Onset**: at the first unstable step (a negative eigenvalue, or Newton left the branch)
+       the onset is located by bisection (:func:`locate_onset`, ``locate=True``) between the last
+       stable step and this one; ``on_onset(onset)`` is called with the :class:`Onset`.
+    4. **Saddles**: whenever a converged step has a negative eigenvalue, a fresh imperfection
+       (:func:`imperfection`: the lowest eigenmode(s), or seeded noise; ``max |δW| =
+       amplitude · δ``) is added and damped Newton slides down to the nearby equilibrium, up to
+       ``max_kicks`` times; a state still unstable after that is kept and reported
+       (``minimum = False``).  So the first kick switches to the wrinkled branch, and later
+       ones let the pattern change its wave number when the current one loses stability.
+
+    Parameters
+    ----------
+    model, constraints
+        The shell and its clamped-edge constraints (without the indenter).
+    pressurized_state : ndarray, shape (n_dofs,)
+        Equilibrium at ``δ = 0``.
+    kind, punch_radius
+        Indenter (:func:`femshell.path.indenter_dofs`).
+    imperfection : {"mode", "random"}, default "mode"
+    amplitude : float, default 1e-2
+        ``max |δW|`` of a perturbation relative to ``δ``.
+    seed : int, default 0
+        Seeds every perturbation (through :func:`_kick_seed`: reproducible per depth).
+    locate : bool, default True
+        Bisect for the onset.
+    tol : float, default 1e-3
+        Relative width of the onset bracket.
+    max_kicks : int, default 3
+    eigen : bool, default False
+        Lowest eigenvalue (and its wave number) at every step, besides the inertia.
+    k : int, default 4
+        Eigenpairs per eigen-solve.
+    radii : array_like, optional
+        Rings for wave numbers.
+    axisymmetric : bool, default True
+        Whether the path is still on the axisymmetric branch (False when resuming past a
+        switch).
+    stable, previous_stable : tuple ``(delta, x)``, optional
+        The last two stable axisymmetric steps (default: the pressurized state).
+    onset : dict, optional
+        An onset already located (resume): no new bisection.
+    on_onset : callable, optional
+    newton_options : dict, optional
+        For the bisection and the perturbed solves (``rtol``, ``max_iter``).
+
+    Attributes
+    ----------
+    onset : dict or None
+        :meth:`Onset.summary` plus ``steps`` (the bisection points' records).
+    """
+
+    def __init__(self, model, constraints, pressurized_state, kind="point", punch_radius=None,
+                 imperfection="mode", amplitude=1e-2, seed=0, locate=True, tol=1e-3,
+                 max_kicks=3, eigen=False, k=4, radii=None, axisymmetric=True, stable=None,
+                 previous_stable=None, onset=None, on_onset=None, newton_options=None):
+        if imperfection not in ("mode", "random"):
+            raise ValueError(f"imperfection={imperfection!r} is not 'mode' or 'random'")
+        self.model, self.constraints = model, constraints
+        self.x_p = np.asarray(pressurized_state, dtype=float)
+        self.kind, self.punch_radius = kind, punch_radius
+        self.imperfection, self.amplitude, self.seed = imperfection, float(amplitude), int(seed)
+        self.locate, self.tol, self.max_kicks = bool(locate), float(tol), int(max_kicks)
+        self.eigen, self.k, self.radii = bool(eigen), int(k), radii
+        self.axisymmetric = bool(axisymmetric)
+        self.stable = stable if stable is not None else (0.0, self.x_p)
+        self.previous_stable = previous_stable
+        self.onset, self.on_onset = onset, on_onset
+        self.newton_options = dict(newton_options or {})
+
+    # -- the step's solve --------------------------------------------------------------------
+
+    def solve(self, cons, guess, **newton_options):
+        """``(x, iterations, residual, energy)`` of the step: plain Newton while on the
+        axisymmetric branch (damped Newton if it fails), damped Newton past the switch."""
+        problem = EquilibriumProblem(self.model, cons)
+        if self.axisymmetric:
+            try:
+                x, iterations, residual = axisymmetric_newton(
+                    self.model, cons, guess, rtol=newton_options.get("rtol", 1e-9), max_iter=12)
+            except NewtonFailure as err:
+                log.info("follow: plain Newton failed (%s); damped Newton", err)
+            else:
+                return x, iterations, residual, problem.energy(cons.restrict(x))
+        result = newton(problem, cons.restrict(guess), **newton_options)
+        return cons.expand(result.state), result.iterations, result.residual, result.energy
+
+    # -- after each converged step -----------------------------------------------------------
+
+    def _check(self, cons, x):
+        rec, _, _ = _stability(self.model, cons, x, self.k, self.radii, self.eigen)
+        rec["branch"] = ("axisymmetric" if rec["asymmetry"] <= ASYMMETRY_TOL
+                         else "left axisymmetric")
+        return rec
+
+    def after_step(self, cons, delta, x):
+        """Stability of the step's equilibrium ``x`` at depth ``delta``; the onset at the first
+        unstable step; perturbations off a saddle.  Returns ``(x_kept, columns)``."""
+        rec = self._check(cons, x)
+        unstable = rec["negative_eigenvalues"] > 0 or rec["branch"] != "axisymmetric"
+        if self.axisymmetric and not unstable:
+            self.previous_stable, self.stable = self.stable, (delta, x)
+            return x, dict(rec, kicks=0, minimum=True, perturbed=False)
+        if self.axisymmetric:
+            self.axisymmetric = False
+            if self.locate and self.onset is None:
+                onset = self._locate(delta, x)
+                if onset is not None and rec["branch"] == "axisymmetric":
+                    switched = self._switch_at_onset(cons, delta, x, onset)
+                    if switched is not None:
+                        return switched
+        return self._escape(cons, delta, x, rec)
+
+    def _switch_at_onset(self, cons, delta, x, onset):
+        """Leave the branch just past ``δ_c``: perturb the axisymmetric state at the bracket's
+        unstable end (one ``cos / sin`` pair unstable, the wrinkled branch near) and return the
+        wrinkled equilibrium there, with ``switched_delta`` in the columns -- the path continues
+        from that shallower depth in short steps (measured: carrying the near-threshold wrinkles
+        0.5 deeper in one solve took 46 damped Newton iterations, the LM shift stuck at 1e-2
+        while the wrinkles grew).  None if that fails (the step's saddle is then perturbed)."""
+        d_s = onset.mode_delta
+        if d_s != onset.bracket[1] or onset.negative == 0:
+            return None
+        cons_s = _indenter_constraints(self.model, self.constraints, self.x_p, self.kind,
+                                       self.punch_radius)(d_s)
+        problem = EquilibriumProblem(self.model, cons_s)
+        e_axi = problem.energy(cons_s.restrict(onset.state))
+        dx, imp = imperfection(self.model, cons_s, onset.state, self.imperfection,
+                               self.amplitude * d_s, seed=_kick_seed(self.seed, d_s, 0),
+                               mode=onset.mode if self.imperfection == "mode" else None,
+                               radii=self.radii)
+        options = dict(self.newton_options)
+        options["max_iter"] = max(options.get("max_iter", 50), 100)
+        try:
+            result = newton(problem, cons_s.restrict(onset.state + dx), **options)
+        except NewtonFailure as err:
+            log.warning("follow: switching to the wrinkled branch at delta %g failed (%s); "
+                        "perturbing the step's saddle instead", d_s, err)
+            return None
+        x_w = cons_s.expand(result.state)
+        rec = self._check(cons_s, x_w)
+        log.info("follow: left the branch at delta %.6g (%s, m = %d; newton %d): energy drop "
+                 "%.3e, negative %d, asymmetry %.1e", d_s, imp["kind"], imp["wave_number"],
+                 result.iterations, e_axi - result.energy, rec["negative_eigenvalues"],
+                 rec["asymmetry"])
+        x_kept, out = self._escape(cons_s, d_s, x_w, rec)
+        out["energy_drop"] = float(e_axi - out["energy"])
+        out["extra_iterations"] += result.iterations
+        out.update(perturbed=True, imperfection=imp["kind"],
+                   imperfection_wave_number=int(imp["wave_number"]), switched_delta=float(d_s))
+        out.setdefault("wave_number", wave_number(self.model, x_kept, self.radii))
+        return x_kept, out
+
+    def _locate(self, delta, x):
+        try:
+            onset = locate_onset(self.model, self.constraints, self.x_p, self.stable, (delta, x),
+                                 previous=self.previous_stable, kind=self.kind,
+                                 punch_radius=self.punch_radius, tol=self.tol, k=self.k,
+                                 radii=self.radii,
+                                 newton_options=dict(rtol=self.newton_options.get("rtol",
+                                                                                  1e-9)))
+        except NewtonFailure as err:   # a bracket point did not converge: report, go on
+            log.warning("follow: onset bisection stopped (%s); the bracket is the steps' "
+                        "(%g, %g)", err, self.stable[0], delta)
+            self.onset = dict(delta_c=0.5 * (self.stable[0] + delta), m_c=-1,
+                              bracket=[self.stable[0], delta], located=False, error=str(err))
+            return None
+        self.onset = dict(onset.summary(), located=True,
+                          steps=[{k: v for k, v in r.items()} for r in onset.steps])
+        if self.on_onset is not None:
+            self.on_onset(onset)
+        return onset
+
+    def _escape(self, cons, delta, x, rec):
+        """Perturb a saddle and slide down, up to ``max_kicks`` times."""
+        problem = EquilibriumProblem(self.model, cons)
+        e0 = e = problem.energy(cons.restrict(x))
+        kicks, extra, x_kept, last = 0, 0, x, None
+        options = dict(self.newton_options)
+        options["max_iter"] = max(options.get("max_iter", 50), 100)
+        while rec["negative_eigenvalues"] > 0 and kicks < self.max_kicks:
+            kicks += 1
+            dx, last = imperfection(self.model, cons, x_kept, self.imperfection,
+                                    self.amplitude * max(delta, 1e-3),
+                                    seed=_kick_seed(self.seed, delta, kicks), radii=self.radii)
+            try:
+                result = newton(problem, cons.restrict(x_kept + dx), **options)
+            except NewtonFailure as err:
+                log.warning("follow: damped Newton from the perturbed saddle at delta %g did "
+                            "not converge (%s); keeping the saddle", delta, err)
+                extra += len(err.history) - 1
+                break
+            extra += result.iterations
+            x_new = cons.expand(result.state)
+            if result.energy > e + 1e-12 * max(1.0, abs(e)):
+                log.warning("follow: the perturbed solve at delta %g ended higher in energy "
+                            "(%.12g > %.12g); keeping the saddle", delta, result.energy, e)
+                break
+            x_kept, e = x_new, result.energy
+            rec = self._check(cons, x_kept)
+            log.info("follow: delta %g kick %d (%s, m = %d): newton %d, energy drop %.3e, "
+                     "negative %d, asymmetry %.1e", delta, kicks, last["kind"],
+                     last["wave_number"], result.iterations, e0 - e,
+                     rec["negative_eigenvalues"], rec["asymmetry"])
+        out = dict(rec, kicks=kicks, minimum=rec["negative_eigenvalues"] == 0,
+                   extra_iterations=extra, energy=float(e))
+        if kicks:
+            out["energy_drop"] = float(e0 - e)
+        if rec["negative_eigenvalues"] > 0:
+            log.warning("follow: the equilibrium at delta %g is a saddle (%d negative "
+                        "eigenvalues) after %d perturbations", delta,
+                        rec["negative_eigenvalues"], kicks)
+        if last is not None:
+            out["imperfection"] = last["kind"]
+            out["imperfection_wave_number"] = int(last["wave_number"])
+        out["perturbed"] = x_kept is not x
+        if x_kept is not x:
+            out["wave_number"] = wave_number(self.model, x_kept, self.radii)
+        return x_kept, out

@@ -1,0 +1,118 @@
+"""Following the indentation path past the wrinkling threshold (femshell.wrinkling.BranchFollower,
+``[wrinkling] follow = true`` in a scene).
+
+Fast: on a coarse cap far below the onset the follower only watches -- every step is a stable
+axisymmetric minimum, solved by plain Newton to the same equilibrium damped Newton finds.  Slow:
+a tau = 60 scene run end to end: onset located, the branch left just past it, the wrinkled states
+minima with less energy than the axisymmetric saddle at the same depth.
+"""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from femshell.mesh import polar_mesh, recipe_for
+from femshell.model import ShellModel
+from femshell.path import indent, indenter_dofs, pressurize, tangent_predictor
+from femshell.wrinkling import BranchFollower, axisymmetric_newton
+
+TAU, CAP = 20.0, 5.0
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    """A coarse cap (2.6k triangles), pressurized: the onset is far beyond delta = 1."""
+    mesh = polar_mesh(recipe_for(CAP, 16, delta_max=1.0, tau=TAU, level=-2))
+    model = ShellModel(mesh, TAU, 0.3)
+    constraints = model.clamped_edge()
+    x_p = pressurize(model, constraints, pressure_steps=1).state
+    return model, constraints, x_p
+
+
+def test_follower_below_onset_watches_and_agrees_with_damped_newton(tiny):
+    model, constraints, x_p = tiny
+    follower = BranchFollower(model, constraints, x_p)
+    seen = []
+    followed = indent(model, constraints, x_p, [0.5, 1.0], initial_step=0.25, rtol=1e-11,
+                      follower=follower, on_step=lambda r, x: seen.append(r))
+    plain = indent(model, constraints, x_p, [0.5, 1.0], initial_step=0.25, rtol=1e-11)
+    for (ra, xa), (rb, xb) in zip(followed, plain):
+        assert ra["delta"] == rb["delta"]
+        # the same equilibrium (unique here): to the Newton tolerance
+        assert ra["force"] == pytest.approx(rb["force"], rel=1e-9)
+        assert np.abs(xa - xb).max() <= 1e-8 * np.abs(xb).max()
+    for r in seen:
+        assert r["negative_eigenvalues"] == 0 and r["branch"] == "axisymmetric"
+        assert r["minimum"] and r["kicks"] == 0 and not r["perturbed"]
+        assert r["asymmetry"] < 1e-12
+    assert follower.axisymmetric and follower.onset is None
+    assert follower.stable[0] == 1.0
+
+
+def test_follower_rejects_unknown_imperfection(tiny):
+    model, constraints, x_p = tiny
+    with pytest.raises(ValueError, match="imperfection"):
+        BranchFollower(model, constraints, x_p, imperfection="dent")
+
+
+SCENE = """
+name = "follow-tau60"
+[shell]
+tau = 60.0
+cap_radius = 6.0
+[indenter]
+kind = "point"
+depths = [3.0, 4.0]
+[mesh]
+m_max = 24
+[solver]
+initial_step = 1.0
+max_step = 1.5
+[wrinkling]
+follow = true
+onset_tol = 1e-2
+"""
+
+
+@pytest.mark.slow
+def test_scene_follows_the_shell_past_the_threshold(tmp_path):
+    # Measured (2-core VM, ~4 min): onset delta_c = 3.46704 in [3.466797, 3.467285], m_c = 13
+    # (2 negative eigenvalues at the unstable end); 1D NT for this cap
+    # (near_threshold_onset(60, 0.3, cap_radius=6)): 3.6358, m_c = 10 -- this mesh (17.9k
+    # triangles, default radial grading) is 4.6 % early, a finer radial grading (h = 0.05 to
+    # rho = 1.6) gives 3.56, m_c = 12 (tests/test_wrinkling.py).  Tolerances: 6 %, m_c in 10..14.
+    from femshell.run import build_model, run_scene
+    from femshell.scene import parse_scene
+    import tomllib
+
+    scene = parse_scene(tomllib.loads(SCENE))
+    summary = run_scene(scene, tmp_path / "run")
+    onset = summary["onset"]
+    assert onset["located"] and onset["negative"] == 2
+    assert onset["delta_c"] == pytest.approx(3.6358, rel=0.06)
+    assert 10 <= onset["m_c"] <= 14
+    rows = list(csv.DictReader((tmp_path / "run" / "steps.csv").open()))
+    indent_rows = [r for r in rows if r["stage"] == "indent"]
+    switched = [r for r in indent_rows if r["perturbed"] == "True"]
+    assert len(switched) == 1
+    assert float(switched[0]["delta"]) == onset["mode_delta"]        # left just past delta_c
+    assert float(switched[0]["energy_drop"]) > 0
+    after = [r for r in indent_rows if float(r["delta"]) >= onset["mode_delta"]]
+    assert all(r["branch"] == "left axisymmetric" and r["minimum"] == "True" for r in after)
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["wrinkling"]["follow"]
+    # the wrinkled state at delta = 4 against the axisymmetric equilibrium there (plain Newton
+    # from the tangent predictor of the stable delta = 3 state): lower energy
+    _, model, constraints, _ = build_model(scene)
+    state = lambda r: np.load(tmp_path / "run" / "states" / f"step_{int(r['step']):05d}.npz")
+    x_p = state([r for r in rows if r["stage"] == "pressurize"][-1])["state"]
+    r3, r4 = [next(r for r in indent_rows if float(r["delta"]) == d) for d in (3.0, 4.0)]
+    dofs, s = indenter_dofs(model)
+    cons = constraints.with_prescribed(dofs, x_p[dofs] - 4.0 * s[dofs])
+    x_axi, _, _ = axisymmetric_newton(model, cons, tangent_predictor(model, cons,
+                                                                     state(r3)["state"]))
+    from femshell.model import EquilibriumProblem
+
+    e_axi = EquilibriumProblem(model, cons).energy(cons.restrict(x_axi))
+    assert float(r4["energy"]) < e_axi
