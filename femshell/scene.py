@@ -344,6 +344,12 @@ def _check_value(section: str, key: str, value: Any, spec: Key) -> Any:
         value = float(value)
         if not math.isfinite(value):
             raise SceneError(f"{where} = {value} must be finite ({spec.allowed})")
+    if (section, key) in (("shell", "pressure"), ("shell", "tau")) and value == 0:
+        raise SceneError(
+            f"{where} = 0: an unpressurized shell has no capillary length l_p = (p R^3/E t)^(1/2), "
+            "the unit of every femshell length and the scale of tau, so it cannot be run; "
+            "femshell solves pressurized caps only. A tiny pressure runs (tau = 0.1, say, is "
+            f"fine: bending-dominated). Out of range: allowed {spec.allowed}")
     if spec.lo is not None and (value < spec.lo or (spec.lo_open and value == spec.lo)):
         raise SceneError(f"{where} = {value!r} is out of range: allowed {spec.allowed}")
     if spec.hi is not None and (value > spec.hi or (spec.hi_open and value == spec.hi)):

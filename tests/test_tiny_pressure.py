@@ -31,9 +31,6 @@ def test_zero_pressure_refused(shell, key):
     assert "> 0" in message or "(0, 1e6]" in message
 
 
-@pytest.mark.xfail(strict=True, reason="the range error names the key and the range but not "
-                   "why p = 0 is impossible (l_p is undefined) nor what to do; the schema's "
-                   "documentation of [shell] pressure says it, the message does not yet")
 def test_zero_pressure_message_says_why():
     with pytest.raises(SceneError, match="l_p"):
         parse_scene({"shell": dict(PAPER, pressure=0.0)})
