@@ -27,7 +27,7 @@ def test_zero_pressure_refused(shell, key):
     with pytest.raises(SceneError) as err:
         parse_scene({"shell": shell})
     message = str(err.value)
-    assert key in message and "out of range" in message
+    assert key in message and "out of range" in message.lower()
     assert "> 0" in message or "(0, 1e6]" in message
 
 
