@@ -89,6 +89,7 @@ __all__ = [
     "SparseSolver",
     "available_backends",
     "factorize",
+    "shared_solver",
     "is_positive_definite",
     "resolve_backend",
 ]
@@ -882,6 +883,29 @@ class SparseSolver:
         return F
 
 
+_SHARED = {}
+
+
+def shared_solver(backend="auto", symmetric=True, n=0):
+    """The process's :class:`SparseSolver` for ``n x n`` matrices: one symbolic analysis shared
+    by every factorization of that size (the constrained tangent's pattern does not change on a
+    mesh), instead of one per call.
+
+    Measured on the default scene (262k dofs, PARDISO): the analysis (METIS ordering, symbolic
+    factorization) costs more than the numerical factorization, and a stability check, a
+    bisection point or a predictor each factorized from scratch.  The two most recent sizes
+    are kept (their handles hold PARDISO's analysis memory).
+    """
+    key = (resolve_backend(backend), bool(symmetric), int(n))
+    solver = _SHARED.pop(key, None)
+    if solver is None:
+        solver = SparseSolver(key[0], symmetric=symmetric, max_factors=2)
+    _SHARED[key] = solver                      # most recent last
+    while len(_SHARED) > 2:
+        _SHARED.pop(next(iter(_SHARED)))
+    return solver
+
+
 def factorize(A, symmetric=True, backend="auto", equilibrate=True):
     """Factorize a sparse matrix once (see :class:`SparseSolver` to reuse the analysis).
 
@@ -914,7 +938,8 @@ def factorize(A, symmetric=True, backend="auto", equilibrate=True):
         Unknown backend, non-square or (with ``symmetric=True``) non-symmetric matrix.
 
     """
-    solver = SparseSolver(backend, symmetric=symmetric, max_factors=1)
+    shape = getattr(A, "shape", ())
+    solver = shared_solver(backend, symmetric, shape[0] if len(shape) == 2 else 0)
     if not (symmetric and equilibrate and sp.issparse(A) and A.ndim == 2
             and A.shape[0] == A.shape[1]):
         return solver.factorize(A)   # (and the solver's own checks of bad input)

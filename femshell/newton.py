@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .linalg import SparseSolver
+from .linalg import shared_solver
 
 __all__ = ["NewtonFailure", "NewtonResult", "newton"]
 
@@ -154,7 +154,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     res = np.linalg.norm(g) / ref
     history = []
     mu, step, t0 = 0.0, 0.0, time.perf_counter()
-    solver = SparseSolver(symmetric=True)   # one symbolic analysis for the whole solve
+    solver = shared_solver(symmetric=True, n=y.size)   # one symbolic analysis per problem size
 
     def record(k, alpha):
         rec = dict(iteration=k, residual=res, energy=energy, step=alpha, shift=mu,
