@@ -25,11 +25,13 @@ never returned silently.
 """
 
 import logging
+import os
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .linalg import shared_solver
 
@@ -61,6 +63,7 @@ class NewtonResult:
     residual: float
     energy: float
     history: list = field(default_factory=list)
+    factorizations: int = 0
 
 
 class NewtonFailure(RuntimeError):
@@ -86,7 +89,8 @@ def _equilibrated(K):
 def _shifted_step(solver, K, g, mu, mu0, mu_max):
     """Solve ``(K + μ D) p = -g``, ``D = diag |K|``, with ``μ`` raised until positive definite.
 
-    Factorizes the equilibrated ``S (K + μ D) S = S K S + μ I``."""
+    Factorizes the equilibrated ``S (K + μ D) S = S K S + μ I``.  Returns ``p, μ`` and the
+    ``(factor, S)`` used, for reuse (:func:`_reused_step`)."""
     A, s = _equilibrated(K)
     identity = sp.identity(A.shape[0], format="csr")
     while True:
@@ -102,14 +106,35 @@ def _shifted_step(solver, K, g, mu, mu0, mu_max):
             else:
                 ok = np.all(np.isfinite(p)) and g @ p < 0 and p @ (K @ p) > 0
             if ok or not g.any():
-                return p, mu
+                return p, mu, (factor, s)
         mu = max(10.0 * mu, mu0)
         if mu > mu_max:
             raise np.linalg.LinAlgError(f"no positive-definite shift up to mu={mu_max:g}")
 
 
+def _reused_step(K, g, cache, rtol=1e-6, max_krylov=3):
+    """Solve ``K p = -g`` by GMRES preconditioned with an earlier factorization ``cache`` (of a
+    nearby positive-definite tangent); None if it needs more than ``max_krylov`` iterations or
+    ``p`` is not a descent direction (the caller then refactorizes).
+
+    Inexact Newton (forcing term ``rtol``): one factorization serves the later iterations of a
+    step, and the next step's first ones, while the tangent changes little."""
+    factor, s = cache
+    n = g.size
+    precondition = spla.LinearOperator((n, n), matvec=lambda v: s * factor.solve(s * v),
+                                       dtype=float)
+    p, info = spla.gmres(K, -g, M=precondition, rtol=rtol, atol=0.0, restart=max_krylov,
+                         maxiter=1)
+    if info != 0 or not np.all(np.isfinite(p)) or not g @ p < 0:
+        return None
+    if np.linalg.norm(K @ p + g) > 10.0 * rtol * np.linalg.norm(g):
+        return None
+    return p
+
+
 def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50,
-           mu0=1e-4, mu_min=1e-8, mu_max=1e8, armijo=1e-4, min_alpha=2.0 ** -20):
+           mu0=1e-4, mu_min=1e-8, mu_max=1e8, armijo=1e-4, min_alpha=2.0 ** -20,
+           reuse=None, reuse_cache=None):
     r"""Minimize ``problem.energy`` from ``y0`` by damped, regularized Newton.
 
     Parameters
@@ -135,6 +160,13 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         Sufficient-decrease constant.
     min_alpha : float, default 2**-20
         Smallest line-search step before giving up.
+    reuse : bool, optional
+        Reuse the last unshifted factorization as a GMRES preconditioner (:func:`_reused_step`)
+        while it converges in a few Krylov iterations, refactorizing only when it stops
+        paying.  Default: the ``FEMSHELL_REUSE`` environment variable ("1" = on), else off.
+    reuse_cache : dict, optional
+        A dict shared across calls (e.g. the steps of a path): the factorization is kept in
+        it under ``"factor"`` so that the next solve can start from it.
 
     Returns
     -------
@@ -155,6 +187,12 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     history = []
     mu, step, t0 = 0.0, 0.0, time.perf_counter()
     solver = shared_solver(symmetric=True, n=y.size)   # one symbolic analysis per problem size
+    if reuse is None:
+        reuse = os.environ.get("FEMSHELL_REUSE", "0") == "1"
+    cache = reuse_cache if reuse_cache is not None else {}
+    if cache.get("n") != y.size:
+        cache.clear()
+    factorizations = reused = 0
 
     def record(k, alpha):
         rec = dict(iteration=k, residual=res, energy=energy, step=alpha, shift=mu,
@@ -167,10 +205,19 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     for k in range(1, max_iter + 1):
         if res <= rtol:
             break
-        try:
-            p, mu = _shifted_step(solver, problem.hessian(y), g, mu, mu0, mu_max)
-        except np.linalg.LinAlgError as err:
-            raise NewtonFailure(f"newton: {err} at iteration {k}", y, history) from err
+        K = problem.hessian(y)
+        p = None
+        if reuse and mu == 0.0 and cache.get("factor") is not None:
+            p = _reused_step(K, g, cache["factor"])
+            reused += p is not None
+        if p is None:
+            try:
+                p, mu, factor = _shifted_step(solver, K, g, mu, mu0, mu_max)
+            except np.linalg.LinAlgError as err:
+                raise NewtonFailure(f"newton: {err} at iteration {k}", y, history) from err
+            factorizations += 1
+            if reuse:
+                cache.update(n=y.size, factor=factor if mu == 0.0 else None)
         step = np.abs(p).max() / (1.0 + np.abs(y).max())
         slope = g @ p
         alpha = 1.0
@@ -199,5 +246,6 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         if res > rtol:
             raise NewtonFailure(f"newton: no convergence in {max_iter} iterations (scaled "
                                 f"residual {res:.3e} > rtol {rtol:g})", y, history)
+    log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps", factorizations, reused)
     return NewtonResult(state=y, iterations=len(history) - 1, residual=res, energy=energy,
-                        history=history)
+                        history=history, factorizations=factorizations)

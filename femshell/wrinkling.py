@@ -921,6 +921,7 @@ class BranchFollower:
         self.previous_stable = previous_stable
         self.onset, self.on_onset = onset, on_onset
         self.newton_options = dict(newton_options or {})
+        self._plain_failures = 0
 
     # -- the step's solve --------------------------------------------------------------------
 
@@ -931,10 +932,16 @@ class BranchFollower:
         if self.axisymmetric:
             try:
                 x, iterations, residual = axisymmetric_newton(
-                    self.model, cons, guess, rtol=newton_options.get("rtol", 1e-9), max_iter=12)
+                    self.model, cons, guess, rtol=newton_options.get("rtol", 1e-9), max_iter=10)
             except NewtonFailure as err:
-                log.info("follow: plain Newton failed (%s); damped Newton", err)
+                self._plain_failures += 1
+                if self._plain_failures <= 2:   # a shorter step first: damped Newton near a
+                    # saddle slides off the branch over tens of iterations
+                    raise NewtonFailure(f"plain Newton on the axisymmetric branch: {err}",
+                                        err.state, err.history) from err
+                log.info("follow: plain Newton failed again (%s); damped Newton", err)
             else:
+                self._plain_failures = 0
                 return x, iterations, residual, problem.energy(cons.restrict(x))
         result = newton(problem, cons.restrict(guess), **newton_options)
         return cons.expand(result.state), result.iterations, result.residual, result.energy
