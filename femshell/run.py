@@ -85,6 +85,11 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
     if scene.solver.backend != "auto":
         os.environ["FEMSHELL_SOLVER"] = scene.solver.backend
     run = RunDir(out, scene, resume=resume, overwrite=overwrite)
+    previous = {k: run.summary.pop(k) for k in ("interrupted_by", "last_step", "error")
+                if k in run.summary}
+    if previous:       # a resumed run: keep where the earlier attempt stopped, as history
+        run.summary.setdefault("resumed_after", []).append(
+            dict(status=run.summary.get("status"), **previous))
     t_start = time.perf_counter()
     timings = dict(run.summary.get("timings", {}))
     run.write_summary(
