@@ -298,7 +298,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         next_step = min(max_step, 1.5 * taken) if grown else (0.7 * taken if slow else taken)
         step = max(next_step if d_new != target else max(step, next_step), min_step)
         if switched is not None:       # short steps while the wrinkles grow from ~0
-            step = max(min(initial_step, 0.25 * (switched_from - switched)), min_step)
+            step = max(min(initial_step, max(0.25 * (switched_from - switched),
+                                             0.1 * initial_step)), min_step)
         record["next_step"] = step
         prev, delta, x = (None if kicked else (delta, x)), d_new, x_new
         log.info("indent: delta %.5g  force %.8g  newton %d  residual %.1e  %.2f s%s",

@@ -950,8 +950,10 @@ class BranchFollower:
 
     def _check(self, cons, x):
         rec, _, _ = _stability(self.model, cons, x, self.k, self.radii, self.eigen)
-        rec["branch"] = ("axisymmetric" if rec["asymmetry"] <= ASYMMETRY_TOL
-                         else "left axisymmetric")
+        # once left, the path is off the branch even when the asymmetry measure cannot see it
+        # (modes with m = 0 mod the mesh's rotation order, e.g. m = 32 on the default mesh)
+        on_branch = self.axisymmetric and rec["asymmetry"] <= ASYMMETRY_TOL
+        rec["branch"] = "axisymmetric" if on_branch else "left axisymmetric"
         return rec
 
     def after_step(self, cons, delta, x):
