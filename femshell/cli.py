@@ -202,8 +202,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except Exception as err:  # noqa: BLE001 - last line of defence: one clear line
         from .newton import NewtonFailure
+        from .path import PathFailure
 
-        if isinstance(err, NewtonFailure):
+        if isinstance(err, (NewtonFailure, PathFailure)):
             print(f"femshell: error: {err}", file=sys.stderr)
             return EXIT_NOT_CONVERGED
         raise

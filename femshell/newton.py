@@ -225,9 +225,18 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
             y_try = y + alpha * p
             e_try = problem.energy(y_try)
             flat = abs(e_try - energy) <= 1e3 * np.finfo(float).eps * max(1.0, abs(energy))
+            if not np.isfinite(e_try):       # NaN/Inf energy: never a candidate, backtrack
+                alpha *= 0.5
+                if alpha < min_alpha:
+                    raise NewtonFailure(f"newton: the energy is not finite along the step at "
+                                        f"iteration {k} (residual {res:.3e}); the load step is "
+                                        "too large or the state unphysical: try a smaller step",
+                                        y, history)
+                continue
             if not flat and e_try <= energy + armijo * alpha * slope:
                 g_try = problem.gradient(y_try)
-                break
+                if np.all(np.isfinite(g_try)):
+                    break
             if flat:
                 g_try = problem.gradient(y_try)
                 if np.linalg.norm(g_try) / ref < res:
@@ -243,7 +252,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         if shift_used == 0.0 and alpha == 1.0 and step <= stol and res <= rtol_stagnation:
             break
     else:
-        if res > rtol:
+        if not res <= rtol:                  # (NaN fails this too)
             raise NewtonFailure(f"newton: no convergence in {max_iter} iterations (scaled "
                                 f"residual {res:.3e} > rtol {rtol:g})", y, history)
     log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps", factorizations, reused)

@@ -242,8 +242,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                      "prediction 2.26 tau^(1/2) delta_max^(1/2) (at least 24)", lo=1, hi=4096),
         "elements_per_wavelength": Key("float", "-", 6.0, "[2, 64]", "sectors per azimuthal "
                                        "wavelength 2 pi/m_max", lo=2, hi=64),
-        "level": Key("int", "-", 0, "[-3, 6]", "refinement level: every spacing scaled by 2^-level",
-                     lo=-3, hi=6),
+        "level": Key("int", "-", 0, "[-2, 6]", "refinement level: every spacing scaled by 2^-level",
+                     lo=-2, hi=6),
     },
     "solver": {
         "tol": Key("float", "-", 1e-9, "[1e-14, 1e-3]", "Newton tolerance on the scaled residual "
