@@ -216,7 +216,7 @@ class PolarMeshRecipe:
 
 def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
                elements_per_wavelength=8.0, level=0, edge_layer=False,
-               first_sectors=8) -> PolarMeshRecipe:
+               first_sectors=8, punch_layer=True) -> PolarMeshRecipe:
     """Recipe for an indentation run, from the physics.
 
     Parameters
@@ -255,6 +255,12 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         1.6e-3), against the 1D solver's converged W(0) = 0.3689286.
     first_sectors : int
         Vertices on the first ring around the pole.
+    punch_layer : bool, default True
+        Resolve the bending layer at a flat punch's rim (width ``2^½ / tau``) with rim rings at
+        0.4 of its width: the force then converges at rate ~2.5 (Morley; with ``a / 4``
+        spacing its error sat at -4.6e-3 at level 0).  Costs triangles, since the sectors near
+        the rim follow the radial spacing: 43.5k -> 72.4k on the default scene, whose wrinkles
+        (rho > 0.5) do not feel the rim.
 
     Returns
     -------
@@ -284,13 +290,21 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         fine_radius=float(min(1.25 * WRINKLED_ZONE_EDGE * math.sqrt(delta_max), radius)),
         h_coarse=min(h_coarse, radius / 4),
         growth=1.0 + 0.2 * scale,
-        # under a flat punch the pole is not special: grade from the rim spacing instead
-        h_pole=(min(h_fine0 / 4, 0.5 / tau) if punch_radius is None
+        # the indenter's own length scale must be resolved (measured, validation/compare_1d.py):
+        # a point load's Foppl core, where bending takes over from the rho^(-2/3) membrane
+        # stress, is rho ~ tau^(-3/2) (3.9e-4 at tau = 188): h_pole <= 0.25 tau^(-3/2)
+        # (without it Morley's force stalled at -3.2e-3 at level 0, -2.5e-3 at level 1).
+        # Under a flat punch the pole is not special: grade from the rim spacing instead
+        h_pole=(min(h_fine0 / 4, 0.5 / tau, 0.25 * tau ** -1.5) if punch_radius is None
                 else min(h_fine0, punch_radius / 4)) * scale,
         edge_layer=width,
         edge_rings=rings,
         punch_radius=None if punch_radius is None else float(punch_radius),
-        punch_rings=rings,
+        # the bending layer at the punch rim, width 2^(1/2)/tau: rim rings at 0.4 of it
+        # (with a/4 spacing the Morley force error sat at -4.6e-3 at level 0)
+        punch_rings=(rings if punch_radius is None or not punch_layer
+                     else max(rings, math.ceil(punch_radius / (0.4 * math.sqrt(2.0) / tau
+                                                               * scale)))),
     )
 
 

@@ -36,6 +36,7 @@ def mesh_recipe(scene: Scene):
         punch_radius=scene.indenter.radius if scene.indenter.kind == "flat" else None,
         elements_per_wavelength=scene.mesh.elements_per_wavelength,
         level=scene.mesh.level,
+        punch_layer=scene.mesh.punch_layer,
     )
 
 

@@ -124,6 +124,7 @@ class MeshSpec:
     m_max: int | str = "auto"
     elements_per_wavelength: float = 6.0
     level: int = 0
+    punch_layer: bool = True
 
 
 @dataclass(frozen=True)
@@ -244,6 +245,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                        "wavelength 2 pi/m_max", lo=2, hi=64),
         "level": Key("int", "-", 0, "[-2, 6]", "refinement level: every spacing scaled by 2^-level",
                      lo=-2, hi=6),
+        "punch_layer": Key("bool", "-", True, "true | false", "resolve the bending layer at a "
+                           "flat punch's rim (width 2^(1/2)/tau): the force to < 1e-3, at the "
+                           "cost of more triangles near the rim (+66 % on the default scene)"),
     },
     "solver": {
         "tol": Key("float", "-", 1e-9, "[1e-14, 1e-3]", "Newton tolerance on the scaled residual "
