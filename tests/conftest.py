@@ -4,3 +4,35 @@ import matplotlib
 
 matplotlib.use("Agg")
 os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
+
+
+import pytest  # noqa: E402
+
+#: the coarse cap of the wrinkling / follower fast tests: tau = 20, radius 5, far below onset
+TINY_TAU, TINY_CAP = 20.0, 5.0
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    """A coarse cap (2.6k triangles, tau = 20, radius 5), pressurized: the onset is far beyond
+    delta = 1.  Returns ``(model, constraints, x_p)``."""
+    from femshell.mesh import polar_mesh, recipe_for
+    from femshell.model import ShellModel
+    from femshell.path import pressurize
+
+    mesh = polar_mesh(recipe_for(TINY_CAP, 16, delta_max=1.0, tau=TINY_TAU, level=-2))
+    model = ShellModel(mesh, TINY_TAU, 0.3)
+    constraints = model.clamped_edge()
+    x_p = pressurize(model, constraints, pressure_steps=1).state
+    return model, constraints, x_p
+
+
+@pytest.fixture(scope="module")
+def can_render():
+    """Skip unless off-screen rendering works on this machine."""
+    from femshell import render
+
+    try:
+        render.check_rendering()
+    except RuntimeError as exc:
+        pytest.skip(str(exc))

@@ -52,14 +52,6 @@ def run_copy(tiny_run, tmp_path):
     return out
 
 
-@pytest.fixture(scope="module")
-def can_render():
-    try:
-        render.check_rendering()
-    except RuntimeError as exc:
-        pytest.skip(str(exc))
-
-
 def _printed(capsys):
     out, err = capsys.readouterr()
     return [line for line in out.splitlines() if line], err

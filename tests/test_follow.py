@@ -13,23 +13,8 @@ import json
 import numpy as np
 import pytest
 
-from femshell.mesh import polar_mesh, recipe_for
-from femshell.model import ShellModel
-from femshell.path import indent, indenter_dofs, pressurize, tangent_predictor
+from femshell.path import indent, indenter_dofs, tangent_predictor
 from femshell.wrinkling import BranchFollower, axisymmetric_newton
-
-TAU, CAP = 20.0, 5.0
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    """A coarse cap (2.6k triangles), pressurized: the onset is far beyond delta = 1."""
-    mesh = polar_mesh(recipe_for(CAP, 16, delta_max=1.0, tau=TAU, level=-2))
-    model = ShellModel(mesh, TAU, 0.3)
-    constraints = model.clamped_edge()
-    x_p = pressurize(model, constraints, pressure_steps=1).state
-    return model, constraints, x_p
-
 
 def test_follower_below_onset_watches_and_agrees_with_damped_newton(tiny):
     model, constraints, x_p = tiny

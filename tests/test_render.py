@@ -43,14 +43,6 @@ def write_series(folder, deltas=(3.0, 6.0), compression=True):
     return folder
 
 
-@pytest.fixture(scope="module")
-def can_render():
-    try:
-        render.check_rendering()
-    except RuntimeError as exc:
-        pytest.skip(str(exc))
-
-
 def _coloured_fraction(image):
     """Fraction of the picture's pixels with a saturated colour (not white, grey or black)."""
     hsv = mcolors.rgb_to_hsv(np.clip(image[..., :3], 0, 1))

@@ -22,16 +22,6 @@ from femshell.wrinkling import (STABILITY_COLUMNS, OnsetMonitor, OnsetNotFound, 
 TAU, CAP = 20.0, 5.0
 
 
-@pytest.fixture(scope="module")
-def tiny():
-    """A coarse cap (2.6k triangles) pressurized and indented to delta = 0.5: far from onset."""
-    mesh = polar_mesh(recipe_for(CAP, 16, delta_max=1.0, tau=TAU, level=-2))
-    model = ShellModel(mesh, TAU, 0.3)
-    constraints = model.clamped_edge()
-    x_p = pressurize(model, constraints, pressure_steps=1).state
-    return model, constraints, x_p
-
-
 def _polar(mesh):
     return np.hypot(*mesh.p), np.arctan2(mesh.p[1], mesh.p[0])
 
