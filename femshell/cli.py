@@ -162,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="continue the run in --out from its last converged step")
     run.add_argument("--overwrite", action="store_true",
                      help="replace the results already in --out")
+    run.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                     help="log every Newton iteration (as femshell -v run)")
     run.set_defaults(func=_cmd_run)
 
     render = sub.add_parser(
