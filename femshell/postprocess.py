@@ -91,7 +91,12 @@ def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str 
         n_theta = int(max(1024, 2 ** np.ceil(np.log2(2 * _max_sectors(model.mesh)))))
     from .mesh import sectors_at
 
-    resolvable = np.array([sectors_at(model.mesh, r) for r in radii]) // 4
+    # at most a quarter of the sector count -- of the coarser side where a sector doubling lies
+    # within 10 % inside the ring: the doubling's transition elements imprint a modulation of
+    # the face stresses (measured: m = 64 on 3-4 rings just outside the 128 -> 256 doubling of
+    # the default mesh, on the unwrinkled, stable axisymmetric state at delta = 3)
+    resolvable = np.array([min(sectors_at(model.mesh, r), sectors_at(model.mesh, 0.9 * r))
+                           for r in radii]) // 4
     return count_wrinkles(mps_sampler(model, x, fiber, sampling), radii, n_theta=n_theta,
                           max_wave_number=resolvable)
 
