@@ -20,6 +20,10 @@ with ``m_c`` wrinkles around the pole.  This module does the same in 2D:
    mode or a seeded random field (:func:`imperfection`) -- is added to the axisymmetric state,
    and damped Newton (whose Levenberg--Marquardt shift keeps every step a descent step) slides
    down to the wrinkled equilibrium.
+4. **Following the path** (:class:`BranchFollower`, the ``follower`` of
+   :func:`femshell.path.indent` that ``[wrinkling] follow = true`` runs): all of the above along
+   one continuation -- plain Newton on the branch, inertia at every step, the onset bisected, the
+   switch just past ``δ_c``, a fresh perturbation whenever a later step lands on a saddle.
 
 Does Newton stay on the axisymmetric branch past ``δ_c``?
 --------------------------------------------------------
