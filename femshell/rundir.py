@@ -49,13 +49,15 @@ def write_atomic(path: Path, data: str | bytes) -> None:
         raise
 
 
-def _jsonable(value):
+def _jsonable(value, drop=()):
+    """``value`` with numpy scalars/arrays as Python numbers/lists and non-finite floats as None;
+    dict keys in ``drop`` left out (at every depth)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): _jsonable(v, drop) for k, v in value.items() if k not in drop}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [_jsonable(v, drop) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return _jsonable(value.tolist(), drop)
     if isinstance(value, (np.integer,)):
         return int(value)
     if isinstance(value, (float, np.floating)):

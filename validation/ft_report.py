@@ -642,18 +642,9 @@ def build_report(run_dirs, out_dir, target=DEFAULT_TARGET, nt=True) -> dict:
 
 
 def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()
-                if k not in ("wrinkles", "steps", "saved_steps", "summary")}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
+    from femshell.rundir import _jsonable as plain
+
+    return plain(value, drop=("wrinkles", "steps", "saved_steps", "summary"))
 
 
 def run_scenes(scenes, out_dir) -> list[Path]:
