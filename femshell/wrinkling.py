@@ -992,17 +992,25 @@ class BranchFollower:
                                        self.punch_radius)(d_s)
         problem = EquilibriumProblem(self.model, cons_s)
         e_axi = problem.energy(cons_s.restrict(onset.state))
-        dx, imp = imperfection(self.model, cons_s, onset.state, self.imperfection,
-                               self.amplitude * d_s, seed=_kick_seed(self.seed, d_s, 0),
-                               mode=onset.mode if self.imperfection == "mode" else None,
-                               radii=self.radii)
         options = dict(self.newton_options)
         options["max_iter"] = max(options.get("max_iter", 50), 100)
-        try:
-            result = newton(problem, cons_s.restrict(onset.state + dx), **options)
-        except NewtonFailure as err:
-            log.warning("follow: switching to the wrinkled branch at delta %g failed (%s); "
-                        "perturbing the step's saddle instead", d_s, err)
+        # so close to the onset the wrinkled branch is very soft, and from a small perturbation
+        # damped Newton may stall at round-off (measured: line search failed at residual 1e-7,
+        # tau = 60 cap); a larger one starts further down the slope
+        for factor in (1.0, 3.0):
+            dx, imp = imperfection(self.model, cons_s, onset.state, self.imperfection,
+                                   factor * self.amplitude * d_s,
+                                   seed=_kick_seed(self.seed, d_s, 0),
+                                   mode=onset.mode if self.imperfection == "mode" else None,
+                                   radii=self.radii)
+            try:
+                result = newton(problem, cons_s.restrict(onset.state + dx), **options)
+                break
+            except NewtonFailure as err:
+                log.warning("follow: switching to the wrinkled branch at delta %g with amplitude "
+                            "%.3g failed (%s)", d_s, imp["amplitude"], err)
+        else:
+            log.warning("follow: perturbing the step's saddle at delta %g instead", delta)
             return None
         x_w = cons_s.expand(result.state)
         rec = self._check(cons_s, x_w)

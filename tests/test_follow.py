@@ -63,8 +63,10 @@ onset_tol = 1e-2
 
 @pytest.mark.slow
 def test_scene_follows_the_shell_past_the_threshold(tmp_path):
-    # Measured (2-core VM, ~4 min): onset delta_c = 3.46704 in [3.466797, 3.467285], m_c = 13
-    # (2 negative eigenvalues at the unstable end); 1D NT for this cap
+    # Measured (2-core VM, ~5 min): onset delta_c = 3.45490 in [3.454834, 3.454956], m_c = 14
+    # (2 negative eigenvalues at the unstable end; 3.46704, m_c = 13 before the pole spacing
+    # resolved the point load's core); the switch there took 27 damped-Newton iterations (the
+    # first amplitude, 1e-2 delta, stalled at round-off: the retry with 3x worked); 1D NT for this cap
     # (near_threshold_onset(60, 0.3, cap_radius=6)): 3.6358, m_c = 10 -- this mesh (17.9k
     # triangles, default radial grading) is 4.6 % early, a finer radial grading (h = 0.05 to
     # rho = 1.6) gives 3.56, m_c = 12 (tests/test_wrinkling.py).  Tolerances: 6 %, m_c in 10..14.
