@@ -224,11 +224,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         while True:
             y_try = y + alpha * p
             e_try = problem.energy(y_try)
-            # "flat": the energy change, or the decrease the full step promises, is below the
-            # energy's round-off -- then Armijo cannot tell, and the residual decides (measured:
-            # on the soft wrinkled branch the line search failed at residual ~1e-6 otherwise)
-            round_off = 1e3 * np.finfo(float).eps * max(1.0, abs(energy))
-            flat = abs(e_try - energy) <= round_off or abs(slope) <= round_off
+            flat = abs(e_try - energy) <= 1e3 * np.finfo(float).eps * max(1.0, abs(energy))
             if not np.isfinite(e_try):       # NaN/Inf energy: never a candidate, backtrack
                 alpha *= 0.5
                 if alpha < min_alpha:
