@@ -973,12 +973,19 @@ class BranchFollower:
             if self.locate and self.onset is None:
                 onset = self._locate(delta, x)
                 if onset is not None and rec["branch"] == "axisymmetric":
-                    switched = self._switch_at_onset(cons, delta, x, onset)
+                    switched = self._switch_at_onset(delta, onset)
                     if switched is not None:
                         return switched
         return self._escape(cons, delta, x, rec)
 
-    def _switch_at_onset(self, cons, delta, x, onset):
+    def _slide_options(self):
+        """Newton options for sliding down from a perturbed saddle (soft modes: >= 100
+        iterations allowed)."""
+        options = dict(self.newton_options)
+        options["max_iter"] = max(options.get("max_iter", 50), 100)
+        return options
+
+    def _switch_at_onset(self, delta, onset):
         """Leave the branch just past ``δ_c``: perturb the axisymmetric state at the bracket's
         unstable end (one ``cos / sin`` pair unstable, the wrinkled branch near) and return the
         wrinkled equilibrium there, with ``switched_delta`` in the columns -- the path continues
@@ -992,8 +999,7 @@ class BranchFollower:
                                        self.punch_radius)(d_s)
         problem = EquilibriumProblem(self.model, cons_s)
         e_axi = problem.energy(cons_s.restrict(onset.state))
-        options = dict(self.newton_options)
-        options["max_iter"] = max(options.get("max_iter", 50), 100)
+        options = self._slide_options()
         # so close to the onset the wrinkled branch is very soft, and from a small perturbation
         # damped Newton may stall at round-off (measured: line search failed at residual 1e-7,
         # tau = 60 cap); a larger one starts further down the slope
@@ -1051,8 +1057,7 @@ class BranchFollower:
         problem = EquilibriumProblem(self.model, cons)
         e0 = e = problem.energy(cons.restrict(x))
         kicks, extra, x_kept, last = 0, 0, x, None
-        options = dict(self.newton_options)
-        options["max_iter"] = max(options.get("max_iter", 50), 100)
+        options = self._slide_options()
         while rec["negative_eigenvalues"] > 0 and kicks < self.max_kicks:
             kicks += 1
             dx, last = imperfection(self.model, cons, x_kept, self.imperfection,
