@@ -72,6 +72,24 @@ MAX_SECTORS = 2**16
 #: Version of the construction; part of the cache key, so a change of algorithm rebuilds.
 MESH_FORMAT_VERSION = 1
 
+#: Near-threshold band: the 1D NT critical mode (femshell.near_threshold) has ``|W1| > 0.1 max``
+#: on 0.39 < rho < 1.30 for tau = 60 ... 1888 (peak rho = 0.68 ... 0.81, half-width ~ 2
+#: tau^(-1/3)): the band ``rho <= 1.5`` gets the spacing ``min(ONSET_SPACING tau^(-1/2),
+#: ONSET_MODE_SPACING tau^(-1/3))``.  Two limits, both measured (Morley + P2, inertia of the 2D
+#: axisymmetric branch against the 1D NT onset; validation/onset_band.py):
+#:
+#: - membrane locking, ``h tau^(1/2)``: on the default cap (tau = 188, flat punch) with h =
+#:   0.087 = 1.2 tau^(-1/2) no instability up to delta = 3.8, where the 1D analysis has 66
+#:   unstable m (the discrete wrinkle cannot follow the curved shell without stretching);
+#:   h = 0.04 = 0.55 tau^(-1/2): onset in (2.60, 2.70); h = 0.029: (2.72, 2.74), i.e. within
+#:   0.8 % of the 1D 2.7412, lowest mode m = 17 (1D m_c = 18);
+#: - Morley's (nonconforming, too soft) error, ``h`` against the mode's width: tau = 60 (cap 6,
+#:   point, 1D 3.6358): h = 0.052 = 0.20 tau^(-1/3): onset in (0.98, 0.99) delta_c; h = 0.036 =
+#:   0.14 tau^(-1/3): (0.99, 1.00) delta_c.
+ONSET_BAND_RADIUS = 1.5
+ONSET_SPACING = 0.4
+ONSET_MODE_SPACING = 0.15
+
 #: Outer edge of the far-from-threshold wrinkled zone, ``rho <= 1.19013 delta^(1/2)``
 #: (Taffetani & Vella 2017, section 5).
 WRINKLED_ZONE_EDGE = 1.19013
@@ -128,6 +146,12 @@ class PolarMeshRecipe:
     coarsen_outside
         Halve the sector count beyond ``fine_radius`` where the radial spacing grows.
         Default True.
+    h_band
+        Radial spacing in the near-threshold band ``r <= band_radius`` (where the wrinkles
+        appear at onset), growing geometrically to ``h_fine`` beyond it.  Default None (no
+        band: ``h_fine`` there too); 0 < h_band <= h_fine.
+    band_radius
+        Outer radius of the band (a ring lies there).  Default 1.5; > 0.
     """
 
     radius: float
@@ -146,6 +170,8 @@ class PolarMeshRecipe:
     max_radial_aspect: float = 4.0
     max_tangential_aspect: float = 2.0
     coarsen_outside: bool = True
+    h_band: float | None = None
+    band_radius: float = 1.5
 
     def __post_init__(self):
         def positive(name, upper=math.inf):
@@ -194,6 +220,12 @@ class PolarMeshRecipe:
             positive(name)
             if not 1 <= getattr(self, name) <= 64:
                 raise ValueError(f"{name}={getattr(self, name)!r} must lie in [1, 64]")
+        if self.h_band is not None:
+            positive("h_band")
+            if self.h_band > self.h_fine:
+                raise ValueError(f"h_band={self.h_band!r} must be <= h_fine={self.h_fine!r} "
+                                 "(None switches the band off)")
+        positive("band_radius")
         if not isinstance(self.coarsen_outside, bool):
             raise ValueError(f"coarsen_outside={self.coarsen_outside!r} must be True or False")
         if self.n_sectors > MAX_SECTORS:
@@ -216,7 +248,7 @@ class PolarMeshRecipe:
 
 def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
                elements_per_wavelength=8.0, level=0, edge_layer=False,
-               first_sectors=8, punch_layer=True) -> PolarMeshRecipe:
+               first_sectors=8, punch_layer=True, onset_band=False) -> PolarMeshRecipe:
     """Recipe for an indentation run, from the physics.
 
     Parameters
@@ -261,6 +293,14 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         spacing its error sat at -4.6e-3 at level 0).  Costs triangles, since the sectors near
         the rim follow the radial spacing: 43.5k -> 72.4k on the default scene, whose wrinkles
         (rho > 0.5) do not feel the rim.
+    onset_band : bool, default False
+        Refine the near-threshold band ``rho <= 1.5`` to ``h_band = min(0.4 tau^(-1/2), 0.15
+        tau^(-1/3))`` (0.026 at tau = 188; scaled by the level like every spacing), with
+        ``max_radial_aspect = 2``: coarser, the discrete wrinkling modes lock and the onset
+        comes far too late (measured: +39 % at h = 0.087 on the default scene; see
+        :data:`ONSET_SPACING`).  Scenes that ask about wrinkles switch it on
+        (:func:`femshell.run.mesh_recipe`); runs that only follow the axisymmetric branch
+        (force, profiles) do not need it: ``h_fine`` resolves that.
 
     Returns
     -------
@@ -281,6 +321,8 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
     if width >= radius / 2:
         width = 0.0
     rings = max(1, round(4 / scale))
+    h_band = min(ONSET_SPACING / math.sqrt(tau), ONSET_MODE_SPACING * tau ** (-1.0 / 3.0)) * scale
+    banded = onset_band and h_band < min(h_fine, radius / 4)
     return PolarMeshRecipe(
         radius=float(radius),
         m_max=int(m_max),
@@ -305,6 +347,11 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         punch_rings=(rings if punch_radius is None or not punch_layer
                      else max(rings, math.ceil(punch_radius / (0.4 * math.sqrt(2.0) / tau
                                                                * scale)))),
+        h_band=h_band if banded else None,
+        band_radius=ONSET_BAND_RADIUS,
+        # with the band, sectors double only up to radial:arc = 2 (measured on the default
+        # scene: the same onset bracket as with 4, at 60k instead of ~117k triangles)
+        max_radial_aspect=2.0 if banded else 4.0,
     )
 
 
@@ -319,6 +366,8 @@ def _spacing(recipe, r, edge=True):
                  recipe.h_fine + g * (r - recipe.fine_edge))
     h = np.minimum(h, recipe.h_coarse)
     h = np.minimum(h, recipe.h_pole + g * r)
+    if recipe.h_band is not None:
+        h = np.minimum(h, recipe.h_band + g * np.maximum(r - recipe.band_radius, 0.0))
     if recipe.punch_radius is not None:
         h = np.minimum(h, recipe.punch_radius / recipe.punch_rings
                        + g * np.abs(r - recipe.punch_radius))
@@ -348,6 +397,8 @@ def ring_radii(recipe: PolarMeshRecipe) -> np.ndarray:
     fixed = {0.0, recipe.fine_edge, recipe.radius}
     if recipe.punch_radius is not None:
         fixed.add(recipe.punch_radius)
+    if recipe.h_band is not None and recipe.band_radius < recipe.radius:
+        fixed.add(recipe.band_radius)
     fixed = np.array(sorted(fixed))
     # tabulate s(r): march with steps h/8 (a loop over ~8 steps per ring)
     grid = [0.0]
