@@ -8,7 +8,9 @@ at the pole (where a point indenter acts):
   fine zone ``r <= fine_radius`` (where the wrinkles live), geometric growth by the factor
   ``growth`` per ring beyond it up to ``h_coarse``, and, wherever asked, geometric refinement
   toward the pole (spacing ``h_pole`` there), the rim of a flat punch (a ring lies exactly at
-  ``punch_radius``) and the clamped edge (a boundary layer of width ``edge_layer``).
+  ``punch_radius``) and the clamped edge (a boundary layer of width ``edge_layer``).  With
+  ``h_band``, the near-threshold band ``r <= band_radius`` where the wrinkles appear at onset is
+  finer still (:data:`ONSET_SPACING`: coarser, the discrete wrinkling modes lock).
 - **Sectors in azimuth.**  The first ring has ``first_sectors`` vertices; the count doubles
   outward, at most once per ring, so that triangles are neither azimuthal slivers (arc length
   per sector at most ``max_tangential_aspect`` times the radial spacing) nor more radially

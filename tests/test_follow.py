@@ -63,13 +63,13 @@ onset_tol = 1e-2
 
 @pytest.mark.slow
 def test_scene_follows_the_shell_past_the_threshold(tmp_path):
-    # Measured (2-core VM, ~5 min): onset delta_c = 3.45490 in [3.454834, 3.454956], m_c = 14
-    # (2 negative eigenvalues at the unstable end; 3.46704, m_c = 13 before the pole spacing
-    # resolved the point load's core); the switch there took 27 damped-Newton iterations (the
-    # first amplitude, 1e-2 delta, stalled at round-off: the retry with 3x worked); 1D NT for this cap
-    # (near_threshold_onset(60, 0.3, cap_radius=6)): 3.6358, m_c = 10 -- this mesh (17.9k
-    # triangles, default radial grading) is 4.6 % early, a finer radial grading (h = 0.05 to
-    # rho = 1.6) gives 3.56, m_c = 12 (tests/test_wrinkling.py).  Tolerances: 6 %, m_c in 10..14.
+    # Measured (2-core VM, ~6.5 min; the scene asks about wrinkles, so the mesh has the
+    # near-threshold band: 26.9k triangles): onset delta_c = 3.60962 in [3.609375, 3.609863],
+    # m_c = 11 (2 negative eigenvalues at the unstable end, m = 10 next); 1D NT for this cap
+    # (near_threshold_onset(60, 0.3, cap_radius=6)): 3.6358, m_c = 10, so -0.72 % and +1.  The
+    # switch there took 24 damped-Newton iterations (energy drop 7.4e-9), every later step a
+    # minimum.  Before the band (17.9k triangles): 3.45490, m_c = 14 (-5 %).
+    # Tolerances: the 1 % and +-1.
     from femshell.run import build_model, run_scene
     from femshell.scene import parse_scene
     import tomllib
@@ -78,8 +78,8 @@ def test_scene_follows_the_shell_past_the_threshold(tmp_path):
     summary = run_scene(scene, tmp_path / "run")
     onset = summary["onset"]
     assert onset["located"] and onset["negative"] == 2
-    assert onset["delta_c"] == pytest.approx(3.6358, rel=0.06)
-    assert 10 <= onset["m_c"] <= 14
+    assert onset["delta_c"] == pytest.approx(3.6358, rel=0.01)
+    assert abs(onset["m_c"] - 10) <= 1
     rows = list(csv.DictReader((tmp_path / "run" / "steps.csv").open()))
     indent_rows = [r for r in rows if r["stage"] == "indent"]
     switched = [r for r in indent_rows if r["perturbed"] == "True"]

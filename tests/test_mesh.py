@@ -1,5 +1,6 @@
 """Polar disk meshes (femshell.mesh): geometry, resolution, shape, caching."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -324,3 +325,26 @@ def test_morley_clamped_plate_converges(edge_layer):
         errors.append(abs(w[basis.nodal_dofs[0, pole_vertex(m)]] * 64 - 1))
     assert errors[1] < 0.01
     assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.1)
+
+
+def test_onset_band_spacing_and_ring():
+    # the near-threshold band rho <= 1.5: spacing min(0.4 tau^-1/2, 0.15 tau^-1/3) (0.0261 at
+    # tau = 188.83), a ring at its edge, growth by at most `growth` beyond it; off by default
+    plain = recipe_for(14.97, 88, delta_max=5.0, tau=188.83, punch_radius=0.0935)
+    banded = recipe_for(14.97, 88, delta_max=5.0, tau=188.83, punch_radius=0.0935,
+                        onset_band=True)
+    assert plain.h_band is None and plain.max_radial_aspect == 4.0
+    assert banded.h_band == pytest.approx(min(0.4 / 188.83**0.5, 0.15 / 188.83 ** (1 / 3)))
+    assert banded.max_radial_aspect == 2.0
+    radii = ring_radii(banded)
+    assert np.any(np.isclose(radii, 1.5, rtol=0, atol=1e-12))
+    h = np.diff(radii)
+    mid = 0.5 * (radii[1:] + radii[:-1])
+    assert h[(mid > 0.3) & (mid < 1.5)].max() <= 1.1 * banded.h_band
+    assert np.all(h[1:] / h[:-1] <= banded.growth * 1.1)
+    # level scales the band like every spacing; a band coarser than h_fine is no band
+    assert recipe_for(14.97, 88, tau=188.83, level=1, onset_band=True).h_band == \
+        pytest.approx(banded.h_band / 2)
+    assert recipe_for(14.97, 24, tau=2.0, onset_band=True).h_band is None
+    with pytest.raises(ValueError, match="h_band"):
+        dataclasses.replace(banded, h_band=2 * banded.h_fine)

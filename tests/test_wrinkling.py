@@ -7,6 +7,8 @@ that resolve the narrow hoop-compressive band radially and takes minutes: ``@pyt
 """
 
 import dataclasses
+import importlib.util
+import pathlib
 
 import numpy as np
 import pytest
@@ -15,7 +17,6 @@ from femshell.mesh import polar_mesh, recipe_for
 from femshell.model import ShellModel
 from femshell.path import indent, indenter_dofs, pressurize
 from femshell.wrinkling import (STABILITY_COLUMNS, OnsetMonitor, OnsetNotFound, _Bracketed,
-                                _stability,
                                 axisymmetric_newton, axisymmetry_defect, find_onset,
                                 imperfection, locate_onset, mesh_rotation, switch_branch,
                                 wave_number)
@@ -177,41 +178,34 @@ def test_small_cap_onset_and_branch_switch():
 # Onset within 1 % of the 1D NT analysis on the recipe's near-threshold band (fast)
 # ---------------------------------------------------------------------------------------------
 
-def _inertia_along_branch(model, constraints, x_p, depths, kind="point", punch_radius=None):
-    """Negative-eigenvalue count and lowest mode's m of the axisymmetric branch at ``depths``:
-    damped Newton to ``depths[0] - 0.5``, then plain Newton (which keeps the branch past
-    ``delta_c``) from secant predictors."""
-    start = depths[0] - 0.5
-    (_, xa), (_, xb) = indent(model, constraints, x_p, [start - 0.25, start], kind=kind,
-                              punch_radius=punch_radius, initial_step=0.5)
-    history = [(start - 0.25, xa), (start, xb)]
-    dofs, s = indenter_dofs(model, kind, punch_radius)
-    out = []
-    for delta in depths:
-        (da, xa), (db, xb) = history[-2:]
-        cons = constraints.with_prescribed(dofs, x_p[dofs] - delta * s[dofs])
-        x, _, residual = axisymmetric_newton(model, cons, xb + (delta - db) / (db - da) * (xb - xa),
-                                             rtol=1e-10, max_iter=30)
-        assert residual <= 1e-10
-        history.append((delta, x))
-        rec, _, _ = _stability(model, cons, x, 4, None, eigen=True)
-        out.append((rec["negative_eigenvalues"], rec["lowest_wave_number"]))
-    return out
+def _branch_inertia():
+    """:func:`branch_inertia` of validation/onset_band.py (one place for the procedure)."""
+    path = pathlib.Path(__file__).resolve().parents[1] / "validation" / "onset_band.py"
+    spec = importlib.util.spec_from_file_location("onset_band", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.branch_inertia
 
 
 def test_onset_band_recipe_brackets_the_1d_onset_within_one_percent():
     # 1D NT for this cap (femshell.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
     # delta_c = 3.6358, m_c = 10; 1 % above it m = 9..12 are unstable (8 negative eigenvalues).
     # On recipe_for(..., onset_band=True) (h_band = 0.15 tau^(-1/3) = 0.038 on rho <= 1.5,
-    # 256 sectors) the 2D branch must be stable 1 % below delta_c and unstable 1 % above, the
-    # lowest mode's m within +-1 of m_c.  Measured (~80 s): 0 and 10 negative, m = 9.  With
-    # h_band = 0.052: already 6 negative 1 % below; with 128 sectors (m_max 16): m = 14.
+    # 256 sectors) the 2D branch must be stable 1 % below delta_c and unstable 1 % above, and
+    # the bisection between the two (until one cos/sin pair is unstable) must give m_c within
+    # +-1.  Measured (~70 s): 0 and 10 negative; delta_c = 3.60910 in [3.60853, 3.60967]
+    # (-0.73 %), m_c = 11 (one pair, m = 10 next).  With h_band = 0.052: already 6 negative 1 %
+    # below (validation/reports/onset_band_tau60/).
     tau, cap, delta_c, m_c = 60.0, 6.0, 3.6358, 10
     model = ShellModel(polar_mesh(recipe_for(cap, 32, delta_max=4.0, tau=tau,
                                              onset_band=True)), tau, 0.3)
     constraints = model.clamped_edge()
     x_p = pressurize(model, constraints, pressure_steps=1).state
-    (below, _), (above, m) = _inertia_along_branch(model, constraints, x_p,
-                                                   [0.99 * delta_c, 1.01 * delta_c])
+    depths = [0.99 * delta_c, 1.01 * delta_c]
+    records, states = _branch_inertia()(model, constraints, x_p, depths, "point", None)
+    below, above = (r["negative_eigenvalues"] for r in records)
     assert below == 0 and above > 0, (below, above)
-    assert abs(m - m_c) <= 1, m
+    onset = locate_onset(model, constraints, x_p, (depths[0], states[0]), (depths[1], states[1]),
+                         tol=1e-3)
+    assert onset.delta_c == pytest.approx(delta_c, rel=0.01), onset.delta_c
+    assert abs(onset.m_c - m_c) <= 1, onset.m_c
