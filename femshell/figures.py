@@ -265,7 +265,8 @@ def plot_mps_rings(theta, rings_values, radii, counts=None, delta=None, tau=None
 
 # --- FIG:MinPrincipal ----------------------------------------------------------------------
 
-def plot_wave_number_profiles(rows_by_delta, tau, m_nt=None, theory_curves=True, ax=None):
+def plot_wave_number_profiles(rows_by_delta, tau, m_nt=None, theory_curves=True, ax=None,
+                               m_nt_label=None):
     r"""Wave number against radius, one marker set per indentation depth (FIG:MinPrincipal).
 
     Dashed in the same colour: the far-from-threshold prediction eqn:radialM,
@@ -282,6 +283,9 @@ def plot_wave_number_profiles(rows_by_delta, tau, m_nt=None, theory_curves=True,
     m_nt : float, optional
         Near-threshold wave number at onset, drawn as a horizontal dash-dotted line (the paper:
         ``m_NT(188) = 18``).
+    m_nt_label : str, optional
+        Legend text of that line (default ``NT: m_NT``; a run's figures say ``2D onset: m_c``
+        when the line is the run's own detected onset).
     theory_curves : bool
         Draw eqn:radialM.
     ax : Axes, optional
@@ -316,7 +320,8 @@ def plot_wave_number_profiles(rows_by_delta, tau, m_nt=None, theory_curves=True,
     if with_data:
         ax.plot([], [], ls="--", color="0.3", lw=1.2, label="FT theory, eqn. radialM")
     if m_nt is not None:
-        ax.axhline(m_nt, ls="-.", color="k", lw=1.0, label=rf"NT: $m_{{NT}} = {m_nt:g}$")
+        label = m_nt_label or r"NT: $m_{NT}$"
+        ax.axhline(m_nt, ls="-.", color="k", lw=1.0, label=rf"{label} $= {m_nt:g}$")
     if not any_data:
         _no_data(ax)
     ax.set_xlabel(r"$\rho = r / \ell_p$")
@@ -671,7 +676,8 @@ def figures_for_run(run_dir, out_dir=None, dpi: int = DPI, field: str = "mps",
     wrinkles = read_wrinkles(wrinkles_path) if wrinkles_path.exists() else {}
     if wrinkles_path.exists() and tau is not None:
         m_nt = m_c if m_c else _published_m_nt(tau)
-        fig = plot_wave_number_profiles(wrinkles, tau, m_nt=m_nt)
+        fig = plot_wave_number_profiles(wrinkles, tau, m_nt=m_nt,
+                                        m_nt_label=r"2D onset: $m_c$" if m_c else None)
         written.append(save_figure(fig, out_dir / "wave_number_profiles.png", dpi))
         cases = {(tau, d): rows for d, rows in wrinkles.items() if d > 0}
         fig = plot_normalized(cases, nu=nu)
