@@ -352,7 +352,7 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         h_band=h_band if banded else None,
         band_radius=ONSET_BAND_RADIUS,
         # with the band, sectors double only up to radial:arc = 2 (measured on the default
-        # scene: the same onset bracket as with 4, at 60k instead of ~117k triangles)
+        # scene with h = 0.029: onset in (2.72, 2.74) with 2, 60k triangles, as with 4, 96k)
         max_radial_aspect=2.0 if banded else 4.0,
     )
 
