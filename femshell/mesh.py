@@ -80,14 +80,15 @@ MESH_FORMAT_VERSION = 1
 #: ONSET_MODE_SPACING tau^(-1/3))``.  Two limits, both measured (Morley + P2, inertia of the 2D
 #: axisymmetric branch against the 1D NT onset; validation/onset_band.py):
 #:
-#: - membrane locking, ``h tau^(1/2)``: on the default cap (tau = 188, flat punch) with h =
-#:   0.087 = 1.2 tau^(-1/2) no instability up to delta = 3.8, where the 1D analysis has 66
-#:   unstable m (the discrete wrinkle cannot follow the curved shell without stretching);
-#:   h = 0.04 = 0.55 tau^(-1/2): onset in (2.60, 2.70); h = 0.029: (2.72, 2.74), i.e. within
-#:   0.8 % of the 1D 2.7412, lowest mode m = 17 (1D m_c = 18);
+#: - membrane locking, ``h tau^(1/2)``: on the default cap (tau = 188, flat punch, 1D NT
+#:   delta_c = 2.7412, m_c = 18) with h = 0.087 = 1.2 tau^(-1/2) (the old default) no
+#:   instability through 1.01 delta_c -- the default run found it at 3.805, +39 % (the discrete
+#:   wrinkle cannot follow the curved shell without stretching); h = 0.04 = 0.55 tau^(-1/2):
+#:   onset in (0.98, 0.99) delta_c; h = 0.026 (the recipe): (0.99, 1.00) delta_c, and the
+#:   default scene's bisection 2.7258 (-0.56 %), m_c = 20;
 #: - Morley's (nonconforming, too soft) error, ``h`` against the mode's width: tau = 60 (cap 6,
-#:   point, 1D 3.6358): h = 0.052 = 0.20 tau^(-1/3): onset in (0.98, 0.99) delta_c; h = 0.036 =
-#:   0.14 tau^(-1/3): (0.99, 1.00) delta_c.
+#:   point, 1D 3.6358, m_c = 10): h = 0.052 = 0.20 tau^(-1/3): onset in (0.98, 0.99) delta_c;
+#:   h = 0.038 (the recipe): (0.99, 1.00) delta_c, bisection 3.6091 (-0.73 %), m_c = 11.
 ONSET_BAND_RADIUS = 1.5
 ONSET_SPACING = 0.4
 ONSET_MODE_SPACING = 0.15
