@@ -174,7 +174,7 @@ class PolarMeshRecipe:
     max_tangential_aspect: float = 2.0
     coarsen_outside: bool = True
     h_band: float | None = None
-    band_radius: float = 1.5
+    band_radius: float = ONSET_BAND_RADIUS
 
     def __post_init__(self):
         def positive(name, upper=math.inf):

@@ -6,7 +6,23 @@ matplotlib.use("Agg")
 os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
 
 
+import importlib.util  # noqa: E402
+import pathlib  # noqa: E402
+import sys  # noqa: E402
+
 import pytest  # noqa: E402
+
+
+def validation_script(name):
+    """The module of ``validation/<name>.py`` (validation scripts are not a package), registered
+    in ``sys.modules`` so that its dataclasses can look their module up."""
+    path = pathlib.Path(__file__).resolve().parents[1] / "validation" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
 
 #: the coarse cap of the wrinkling / follower fast tests: tau = 20, radius 5, far below onset
 TINY_TAU, TINY_CAP = 20.0, 5.0

@@ -6,10 +6,8 @@ wave numbers follow eqn:radialM exactly on some rings and are 30 % off on others
 report's errors and verdicts are known in advance.
 """
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,16 +17,14 @@ from femshell.rundir import RunDir
 from femshell.scene import parse_scene
 from femshell.wrinkles import WrinkleCount
 
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import validation_script
+
 TAU, NU, CAP = 188.8, 0.3, 14.97
 
 
 @pytest.fixture(scope="module")
 def ft_report():
-    spec = importlib.util.spec_from_file_location("ft_report", ROOT / "validation" / "ft_report.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return validation_script("ft_report")
 
 
 def _count(rho, m, wrinkled):

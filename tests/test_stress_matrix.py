@@ -12,26 +12,19 @@ The fast tests check the instruments themselves on synthetic Newton histories, a
 whose gradient turns NaN, and one tiny cap.
 """
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import validation_script
+
 
 
 @pytest.fixture(scope="module")
 def sm():
-    spec = importlib.util.spec_from_file_location("stress_matrix",
-                                                  ROOT / "validation" / "stress_matrix.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module          # (its dataclasses look their module up)
-    spec.loader.exec_module(module)
-    return module
+    return validation_script("stress_matrix")
 
 
 def assert_healthy(row, sm, force_tol, pre_threshold=2.0):

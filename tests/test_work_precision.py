@@ -6,22 +6,13 @@ Morley, resolved mesh, level -2; validation/reports/compare_1d/compare_1d.md), w
 repeats (measured +1.297e-2): it catches a broken case function or a regression, not the last digit.
 """
 
-import importlib.util
 import math
-from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "validation" / "work_precision.py"
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("work_precision", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from conftest import validation_script
 
 
 def test_morley_p2_coarsest_case_record():
-    wp = _module()
+    wp = validation_script("work_precision")
     rec = wp.run_case("morley", "P2", -2)
     assert (rec["element"], rec["inplane"], rec["level"]) == ("morley", "P2", -2)
     for key in ("wall_s", "setup_s", "force", "force_1d", "force_error", "hoop_error",

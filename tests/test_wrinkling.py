@@ -7,12 +7,11 @@ that resolve the narrow hoop-compressive band radially and takes minutes: ``@pyt
 """
 
 import dataclasses
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
 
+from conftest import TINY_CAP as CAP, TINY_TAU as TAU, validation_script
 from femshell.mesh import polar_mesh, recipe_for
 from femshell.model import ShellModel
 from femshell.path import indent, indenter_dofs, pressurize
@@ -20,8 +19,6 @@ from femshell.wrinkling import (STABILITY_COLUMNS, OnsetMonitor, OnsetNotFound, 
                                 axisymmetric_newton, axisymmetry_defect, find_onset,
                                 imperfection, locate_onset, mesh_rotation, switch_branch,
                                 wave_number)
-
-TAU, CAP = 20.0, 5.0
 
 
 def _polar(mesh):
@@ -178,15 +175,6 @@ def test_small_cap_onset_and_branch_switch():
 # Onset within 1 % of the 1D NT analysis on the recipe's near-threshold band (fast)
 # ---------------------------------------------------------------------------------------------
 
-def _branch_inertia():
-    """:func:`branch_inertia` of validation/onset_band.py (one place for the procedure)."""
-    path = pathlib.Path(__file__).resolve().parents[1] / "validation" / "onset_band.py"
-    spec = importlib.util.spec_from_file_location("onset_band", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.branch_inertia
-
-
 def test_onset_band_recipe_brackets_the_1d_onset_within_one_percent():
     # 1D NT for this cap (femshell.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
     # delta_c = 3.6358, m_c = 10; 1 % above it m = 9..12 are unstable (8 negative eigenvalues).
@@ -202,7 +190,8 @@ def test_onset_band_recipe_brackets_the_1d_onset_within_one_percent():
     constraints = model.clamped_edge()
     x_p = pressurize(model, constraints, pressure_steps=1).state
     depths = [0.99 * delta_c, 1.01 * delta_c]
-    records, states = _branch_inertia()(model, constraints, x_p, depths, "point", None)
+    branch_inertia = validation_script("onset_band").branch_inertia
+    records, states = branch_inertia(model, constraints, x_p, depths, "point", None)
     below, above = (r["negative_eigenvalues"] for r in records)
     assert below == 0 and above > 0, (below, above)
     onset = locate_onset(model, constraints, x_p, (depths[0], states[0]), (depths[1], states[1]),
