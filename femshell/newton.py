@@ -12,7 +12,10 @@ each iteration
 2. backtracks (Armijo) on the energy along the step, and where the energy is flat to round-off
    (near convergence its changes are ``O(‖R‖²)``) accepts on a decrease of the residual norm;
 3. lowers the shift after each accepted step (``μ ← μ / 10``, to 0 below ``mu_min``); the next
-   iteration starts from that shift.
+   iteration starts from that shift -- unless this iteration had to raise it (the tangent was
+   indefinite at the lower shift), then the next one starts at the same shift: trying the lower
+   one again costs a factorization that is rejected (measured on a wrinkled step of the default
+   scene: five iterations in a row at ``μ = 1e-2``, each paying for a rejected ``1e-3``).
 
 Convergence
 -----------
@@ -20,7 +23,16 @@ The scaled residual is ``r = ‖R_y‖₂ / R_ref`` with ``R_ref = problem.resid
 the norm of the reduced pressure load at full pressure, O(1) and independent of ``tau``), or
 ``max(1, ‖R_y(y0)‖₂)`` when the problem has none.  Converged when ``r <= rtol``, or when the full
 unshifted Newton step is tiny, ``‖Δy‖_∞ <= stol (1 + ‖y‖_∞)``, while ``r <= rtol_stagnation``
-(round-off stagnation).  Otherwise :class:`NewtonFailure` is raised: a non-equilibrium state is
+(round-off stagnation), or when ``r <= rtol_stagnation``, the unshifted step had to be
+backtracked, and its Newton decrement ``-g·p / 2`` (the quadratic model's estimate of the
+energy still to gain) is below the energy's round-off ``1e3 eps |E|`` (energy stagnation:
+along a nearly neutral mode -- a wrinkle pattern's slow drift -- the full step overshoots and
+damped steps crawl on at round-off in energy.  Measured on the default scene's step 4.51 -> 5:
+before this rule 83 iterations (321 s), 69 of them crawling from ``r = 1.8e-8`` to ``1.5e-10``
+at ``1e-13`` in energy each; with it 18 iterations (88 s), stopped at ``r = 6.6e-8``, the
+energy 1.7e-10 (1.7e-12 relative) above the crawled state's, the indentation force within
+2e-10 relative, the same wave number -- the states differ by 2 % of ``max |x|`` along the
+pattern's neutral drift).  Otherwise :class:`NewtonFailure` is raised: a non-equilibrium state is
 never returned silently.
 """
 
@@ -186,6 +198,8 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     res = np.linalg.norm(g) / ref
     history = []
     mu, step, t0 = 0.0, 0.0, time.perf_counter()
+    flat_tol = 1e3 * np.finfo(float).eps      # relative energy round-off (line search, stop)
+    stagnated = False
     solver = shared_solver(symmetric=True, n=y.size)   # one symbolic analysis per problem size
     if reuse is None:
         reuse = os.environ.get("FEMSHELL_REUSE", "0") == "1"
@@ -206,15 +220,17 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         if res <= rtol:
             break
         K = problem.hessian(y)
-        p = None
+        p, raised = None, False
         if reuse and mu == 0.0 and cache.get("factor") is not None:
             p = _reused_step(K, g, cache["factor"])
             reused += p is not None
         if p is None:
+            mu_tried = mu
             try:
                 p, mu, factor = _shifted_step(solver, K, g, mu, mu0, mu_max)
             except np.linalg.LinAlgError as err:
                 raise NewtonFailure(f"newton: {err} at iteration {k}", y, history) from err
+            raised = mu > mu_tried
             factorizations += 1
             if reuse:
                 cache.update(n=y.size, factor=factor if mu == 0.0 else None)
@@ -224,7 +240,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         while True:
             y_try = y + alpha * p
             e_try = problem.energy(y_try)
-            flat = abs(e_try - energy) <= 1e3 * np.finfo(float).eps * max(1.0, abs(energy))
+            flat = abs(e_try - energy) <= flat_tol * max(1.0, abs(energy))
             if not np.isfinite(e_try):       # NaN/Inf energy: never a candidate, backtrack
                 alpha *= 0.5
                 if alpha < min_alpha:
@@ -245,16 +261,26 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
             if alpha < min_alpha:
                 raise NewtonFailure(f"newton: line search failed at iteration {k} (residual "
                                     f"{res:.3e}); try a smaller load step", y, history)
+        decrement = -0.5 * slope    # the quadratic model's E(y) - E(y*): unshifted, the gap
         y, g, energy = y_try, g_try, e_try
         res = np.linalg.norm(g) / ref
         record(k, alpha)
-        shift_used, mu = mu, (mu / 10.0 if mu / 10.0 >= mu_min else 0.0)
+        shift_used = mu
+        if not raised:
+            mu = mu / 10.0 if mu / 10.0 >= mu_min else 0.0
         if shift_used == 0.0 and alpha == 1.0 and step <= stol and res <= rtol_stagnation:
+            break
+        if (shift_used == 0.0 and alpha < 1.0 and res <= rtol_stagnation
+                and decrement <= flat_tol * max(1.0, abs(energy))):
+            stagnated = True
             break
     else:
         if not res <= rtol:                  # (NaN fails this too)
             raise NewtonFailure(f"newton: no convergence in {max_iter} iterations (scaled "
                                 f"residual {res:.3e} > rtol {rtol:g})", y, history)
+    if stagnated and not res <= rtol:
+        log.info("newton: stopped at residual %.2e (rtol %g): the energy is stationary to its "
+                 "round-off along the damped step", res, rtol)
     log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps", factorizations, reused)
     return NewtonResult(state=y, iterations=len(history) - 1, residual=res, energy=energy,
                         history=history, factorizations=factorizations)

@@ -85,3 +85,43 @@ def test_newton_rejects_bad_options(cap_problem):
     problem, y0 = cap_problem
     with pytest.raises(ValueError, match="max_iter=-1"):
         newton(problem, y0, max_iter=-1)
+
+
+class FlatOvershoot:
+    """``E(y) = C + ε Σ sqrt(1 + y_i²)`` with ``C = 100``, ``ε = 1e-12``: convex, but the full
+    Newton step from ``|y| > 1`` overshoots (``y -> -y³``) and every change of the energy is
+    at its round-off ``1e3 eps |E| = 2.2e-11`` -- a nearly neutral mode, as a wrinkle pattern's
+    slow drift on a wrinkled equilibrium."""
+
+    residual_scale = 1.0
+
+    def __init__(self, eps=1e-12, offset=100.0):
+        self.eps, self.offset = eps, offset
+
+    def energy(self, y):
+        return self.offset + self.eps * np.sum(np.sqrt(1.0 + y ** 2))
+
+    def gradient(self, y):
+        return self.eps * y / np.sqrt(1.0 + y ** 2)
+
+    def hessian(self, y):
+        return sp.diags(self.eps * (1.0 + y ** 2) ** -1.5).tocsr()
+
+
+def test_newton_stops_at_energy_round_off_stagnation():
+    """From ``y = 3`` the full step (to -27) raises the energy beyond round-off, the steps 1/2
+    and 1/4 raise the residual; the step 1/8 (to -0.75) is accepted on the residual.  The Newton
+    decrement at ``y = 3`` is 1.4e-11 < 2.2e-11 (no gain left above round-off), so Newton
+    stops after that one iteration, the residual 6.0e-13 above ``rtol`` but below
+    ``rtol_stagnation``, instead of crawling on (``max_iter = 1`` would otherwise fail)."""
+    problem = FlatOvershoot()
+    result = newton(problem, np.array([3.0]), rtol=1e-14, rtol_stagnation=1e-6, max_iter=1)
+    assert result.iterations == 1
+    assert result.history[-1]["step"] == 0.125
+    assert result.residual == pytest.approx(1e-12 * 0.75 / np.sqrt(1.5625), rel=1e-6)
+    assert 1e-14 < result.residual <= 1e-6
+    # the energy is within its round-off of the minimum C + ε (at y = 0)
+    assert abs(result.energy - problem.energy(np.zeros(1))) < 2.2e-11
+    # a residual above rtol_stagnation is never accepted this way
+    with pytest.raises(NewtonFailure):
+        newton(problem, np.array([3.0]), rtol=1e-14, rtol_stagnation=1e-13, max_iter=1)
