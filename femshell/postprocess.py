@@ -14,7 +14,7 @@ from .stress import (fiber_stress, minimum_principal_direction, minimum_principa
                      polar_components)
 from .wrinkles import WrinkleCount, count_wrinkles, nearest_node_sampler
 
-__all__ = ["point_fields", "mps_sampler", "wrinkle_radii", "wrinkles_of_state"]
+__all__ = ["point_fields", "mps_sampler", "wrinkle_radii", "wrinkles_of_state", "base_state"]
 
 FIBERS = ("mid", "top", "bottom")
 
@@ -59,20 +59,98 @@ def mps_sampler(model, x, fiber: str = "mid", sampling: str = "fe"):
         return nearest_node_sampler(model.mesh.p, point_fields(model, x, fiber)["mps"])
     if sampling != "fe":
         raise ValueError(f"sampling={sampling!r} is not 'fe' or 'nearest'")
-    # P1 interpolation of the projected stress and Hessian inside the containing triangle
-    # (matplotlib's trapezoid-map triangle finder is robust on the polar mesh's long elements)
-    import matplotlib.tri as mtri
-
-    tri = mtri.Triangulation(model.mesh.p[0], model.mesh.p[1], model.mesh.t.T)
-    sigma, hess = model.nodal_membrane_stress(x), model.nodal_hessian(x)
-    interpolators = [mtri.LinearTriInterpolator(tri, c) for c in (*sigma, *hess)]
+    interpolate = _p1_interpolator(model, (*model.nodal_membrane_stress(x),
+                                           *model.nodal_hessian(x)))
 
     def sample(px, py):
-        values = np.array([np.ma.filled(f(px, py), np.nan) for f in interpolators])
+        values = interpolate(px, py)
         return minimum_principal_stress(values[:3], values[3:], fiber=fiber, tau=model.tau,
                                         nu=model.nu)
 
     return sample
+
+
+def _p1_interpolator(model, nodal):
+    """``f(px, py) -> (k, n)``: the P1 interpolants of ``k`` nodal fields (each shape
+    ``(n_vertices,)``) at points, NaN outside the mesh.  matplotlib's trapezoid-map triangle
+    finder is robust on the polar mesh's long elements (scikit-fem's probes search all
+    triangles per point: 66 GB for 80 rings of 1024 points on the default mesh)."""
+    import matplotlib.tri as mtri
+
+    tri = mtri.Triangulation(model.mesh.p[0], model.mesh.p[1], model.mesh.t.T)
+    interpolators = [mtri.LinearTriInterpolator(tri, c) for c in nodal]
+
+    def interpolate(px, py):
+        return np.array([np.ma.filled(f(px, py), np.nan) for f in interpolators])
+
+    return interpolate
+
+
+def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[str, np.ndarray]:
+    r"""The axisymmetric base state and the wrinkle amplitude of a (wrinkled) state, on rings.
+
+    On each ring ``rho_k`` (``n_theta`` equally spaced angles) the P1 fields give the azimuthal
+    means ``W0 = <W>``, ``sigma_rr0 = <sigma_rr>``, ``sigma_tt0 = <sigma_tt>`` (membrane stress)
+    and the wrinkle amplitude ``W1 = 2^(1/2) rms(W - W0)`` (the amplitude of a pure
+    ``W1 cos(m theta)``); ``d^2 W0 / d rho^2`` and ``d W1 / d rho`` are the derivatives of local
+    quadratic least-squares fits over ``window`` rings (Savitzky-Golay; exact for quadratics --
+    the rings should be no coarser than the mesh, the window at least two radial elements wide).  ``W`` is the P1 interpolant of the vertex values: on an axisymmetric
+    state the polar mesh imprints a small ``W1`` (measured 2e-6 to 2.5e-3 over ``rho = 0.5 ... 3``
+    on a 592-triangle cap), so ``W1' / W1`` means something only where wrinkles are.  These are the functions the paper's FT analysis writes its stiffnesses
+    with (``K_curv = (1 - W0'')^2``, eqn:Kcurv; ``K_tens = sigma_rr0 (W1'/W1)^2``, eqn:Ktens), so
+    that :func:`femshell.theory.local_wave_number` of them is eqn:localMlaw evaluated on
+    femshell's own state -- the finite-``delta`` prediction the paper draws dashed in
+    FIG:normalization, against which a counted ``m(rho)`` can be read at depths where the
+    large-``delta`` constants of eqn:radialM are not yet reached.
+
+    Parameters
+    ----------
+    model : femshell.model.ShellModel
+    x : ndarray, shape (n_dofs,)
+    radii : array_like, shape (n_rings,)
+        Equally spaced ring radii, units of ``l_p`` (>= 3 rings), inside the mesh.
+    n_theta : int
+        Samples per ring.
+    window : int
+        Rings per local fit (odd, >= 3, at most ``len(radii)``).
+
+    Returns
+    -------
+    dict
+        ``rho, W0, W0_rr, W1, W1_r, sigma_rr0, sigma_tt0``, each shape ``(n_rings,)``;
+        dimensionless (``W`` in the paper's units, stresses in units of ``p R``).
+    """
+    from scipy.signal import savgol_filter
+
+    radii = np.asarray(radii, dtype=float)
+    if window % 2 != 1 or window < 3 or window > radii.size:
+        raise ValueError(f"window={window} must be odd, >= 3 and <= the number of rings")
+    if radii.ndim != 1 or radii.size < 3:
+        raise ValueError(f"radii must be a 1D array of >= 3 radii, got shape {radii.shape}")
+    spacing = np.diff(radii)
+    if not np.allclose(spacing, spacing[0], rtol=1e-9, atol=0.0) or spacing[0] <= 0:
+        raise ValueError("radii must be increasing and equally spaced (central differences)")
+    interpolate = _p1_interpolator(model, (model.nodal_deflection(x),
+                                           *model.nodal_membrane_stress(x)))
+    fields = {}
+    theta = np.arange(n_theta) * 2.0 * np.pi / n_theta
+    px = (radii[:, None] * np.cos(theta)[None, :]).ravel()
+    py = (radii[:, None] * np.sin(theta)[None, :]).ravel()
+    values = interpolate(px, py).reshape(4, radii.size, n_theta)
+    w, sxx, syy, sxy = values
+    srr, stt, _ = polar_components(sxx, syy, sxy, px.reshape(w.shape), py.reshape(w.shape))
+    h = spacing[0]
+    fields["rho"] = radii
+    fields["W0"] = w.mean(axis=1)
+    fields["W1"] = np.sqrt(2.0 * np.mean((w - fields["W0"][:, None]) ** 2, axis=1))
+    # local quadratic least squares over `window` rings (Savitzky-Golay): exact for quadratics,
+    # and it smooths the kinks of the P1 interpolant at the mesh rings
+    fit = dict(window_length=window, polyorder=2, delta=h, mode="interp")
+    fields["W0_rr"] = savgol_filter(fields["W0"], deriv=2, **fit)
+    fields["W1_r"] = savgol_filter(fields["W1"], deriv=1, **fit)
+    fields["sigma_rr0"] = srr.mean(axis=1)
+    fields["sigma_tt0"] = stt.mean(axis=1)
+    return fields
 
 
 def wrinkle_radii(delta: float, cap_radius: float, n_rings: int = 80) -> np.ndarray:

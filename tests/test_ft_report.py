@@ -172,3 +172,54 @@ def test_command_line(tmp_path, ft_report):
     verdicts = [r["verdict"] for r in data["runs"][0]["results"]]
     assert verdicts == ["no wrinkled rings", "PASS", "PASS"]  # 30 % < 35 %
     assert not math.isnan(data["target"])
+
+
+def test_local_law_on_the_runs_own_base_state(tmp_path, ft_report):
+    """A run folder whose saved state is W = 0.3 rho^2 + 0.01 cos(4 theta) (vertex values, U = 0)
+    on the scene's own mesh: W0'' = 0.6 and W1' = 0, so eqn:localMlaw gives
+    m_local = tau^1/2 rho (1 - 0.6)^1/2 = 2.828 rho at tau = 20 whatever sigma_rr0 is; the
+    counted m is twice that, so every ring is +100 % off the local law.  Tolerance 2 % (the P1
+    interpolation on the band mesh; test_base_state measures 0.3 % in W0'')."""
+    from femshell.run import build_model
+
+    tau = 20.0
+    scene = parse_scene(dict(name="local-law", shell=dict(tau=tau, nu=NU, cap_radius=5.0),
+                             indenter=dict(kind="point", depths=[1.0]),
+                             mesh=dict(m_max=32), outputs=dict(wrinkles=True)))
+    _, model, _, _ = build_model(scene)
+    px, py = model.mesh.p
+    rho_v, theta_v = np.hypot(px, py), np.arctan2(py, px)
+    x = np.zeros(model.n_dofs)
+    vertex = np.arange(model.n_dofs)[model.deflection_dofs][model.deflection_basis.nodal_dofs[0]]
+    x[vertex] = 0.3 * rho_v ** 2 + 0.01 * np.cos(4 * theta_v)
+    folder = tmp_path / "local-law"
+    run = RunDir(folder, scene)
+    run.write_summary(status="complete", scene=scene.name,
+                      parameters=dict(tau=tau, nu=NU, cap_radius=5.0, indenter="point",
+                                      punch_radius=0.0, depths=[1.0]))
+    run.add_step(dict(stage="indent", load=1.0, delta=1.0, force=1.0, energy=-1.0,
+                      newton_iterations=1, residual=0.0, wall_s=0.0, saved=True), state=x)
+    rho = np.linspace(0.5, 1.5, 11)
+    m_local = np.sqrt(tau) * rho * np.sqrt(0.4)
+    rows = _count(rho, 2.0 * m_local, np.ones(rho.size, dtype=bool)).to_rows(delta=1.0)
+    import csv
+    import io
+
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    run.write_text("wrinkles.csv", buf.getvalue())
+    report = ft_report.build_report([folder], tmp_path / "out", nt=False)
+    (result,) = report["runs"][0]["results"]
+    got = np.array([g["m_local"] for g in result["rings"]])
+    np.testing.assert_allclose(got, m_local, rtol=2e-2)
+    assert result["local_law"]["n"] == rho.size
+    assert result["local_law"]["median_abs"] == pytest.approx(1.0, abs=0.05)
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "eqn:localMlaw on femshell's own base state" in text
+    # without states the depth is skipped and the report says why
+    (folder / "states" / "step_00000.npz").unlink()
+    report = ft_report.build_report([folder], tmp_path / "out2", nt=False)
+    assert any("no step_00000.npz" in p for p in report["runs"][0]["problems"])
+    assert report["runs"][0]["results"][0]["local_law"]["n"] == 0

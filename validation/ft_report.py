@@ -11,7 +11,11 @@ saved depth with wrinkled rings, the report compares the counted wave number ``m
 (``rho_bar = 0.513 delta^(3/10)``, :func:`femshell.theory.crossover_radius`), pass/fail against
 the target (every wrinkled ring with ``rho > rho_bar`` within 15 % of eqn:radialM; the target is
 set for tau = 188 at delta = 5 and 15, the other cases are graded against it for information),
-the wrinkled zone femshell finds against :func:`femshell.theory.wrinkled_zone`, the normalized
+the local law eqn:localMlaw evaluated on femshell's own base state (the azimuthal means of the
+saved state, :func:`femshell.postprocess.base_state`: the finite-delta FT prediction the paper
+draws dashed in FIG:normalization, where the large-delta constants of eqn:radialM are not yet
+reached; ``--no-local-law`` skips it), the wrinkled zone femshell finds against
+:func:`femshell.theory.wrinkled_zone`, the normalized
 collapse (EQ:FFT_normalization, :func:`femshell.theory.normalize_wave_number`) and the onset
 (``summary.json`` "onset") against the 1D near-threshold analysis
 (:func:`femshell.near_threshold.near_threshold_onset`, same cap, indenter and tau) and the
@@ -145,6 +149,66 @@ def _step_at(run, delta):
 
 
 # --------------------------------------------------------------------------------------------
+# eqn:localMlaw on the run's own base state
+# --------------------------------------------------------------------------------------------
+
+def local_law(run) -> dict:
+    """``{delta: {"rho", "m_local", "m_curv", "sigma_tt0", "W1"}}`` for the saved depths with
+    wrinkled rings: eqn:localMlaw, ``m = tau^1/2 rho (K_curv + K_tens)^1/4``, with
+    ``K_curv = (1 - W0'')^2`` (eqn:Kcurv) and ``K_tens = sigma_rr0 (W1'/W1)^2`` (eqn:Ktens) from
+    the azimuthal means of the saved state on the counting rings; ``m_curv`` drops ``K_tens``
+    (the paper's edge argument).  Problems (no scene.toml, no state, a mesh that does not match
+    the state) go to ``run["problems"]`` and the depth is left out."""
+    from femshell.postprocess import base_state
+    from femshell.run import build_model
+    from femshell.scene import SceneError, load_scene
+
+    path = Path(run["path"])
+    todo = {d: _step_at(run, d) for d in run["wrinkles"]
+            if d > 0 and _step_at(run, d) is not None
+            and np.any(np.asarray(run["wrinkles"][d].get("wrinkled", []), dtype=bool))}
+    states = {}
+    for delta, row in sorted(todo.items()):
+        state = path / "states" / f"step_{int(_float(row.get('step'), -1)):05d}.npz"
+        if state.exists():
+            states[delta] = state
+        else:
+            run["problems"].append(f"local law at delta = {delta:g} not evaluated: no {state.name}")
+    if not states:                     # nothing to evaluate: do not build the mesh
+        return {}
+    try:
+        scene = load_scene(path / "scene.toml")
+    except (OSError, SceneError) as err:
+        run["problems"].append(f"local law not evaluated: scene.toml unreadable ({err})")
+        return {}
+    _, model, _, _ = build_model(scene)
+    out = {}
+    for delta, state in states.items():
+        with np.load(state) as data:
+            x = data["state"]
+        if x.shape != (model.n_dofs,):
+            run["problems"].append(f"local law at delta = {delta:g} not evaluated: the state has "
+                                   f"{x.size} dofs, the scene's mesh {model.n_dofs} (an older "
+                                   "run folder whose scene resolves to another mesh today)")
+            continue
+        rho = np.sort(np.asarray(run["wrinkles"][delta]["rho"], dtype=float))
+        try:
+            b = base_state(model, x, rho)
+        except ValueError as err:
+            run["problems"].append(f"local law at delta = {delta:g} not evaluated ({err})")
+            continue
+        k_curv = theory.curvature_stiffness(b["W0_rr"])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k_tens = np.where(b["W1"] > 0, b["sigma_rr0"] * (b["W1_r"] / b["W1"]) ** 2, np.nan)
+        k_tens = np.maximum(k_tens, 0.0)    # sigma_rr0 > 0 where wrinkled; guard round-off
+        out[delta] = dict(
+            rho=rho, sigma_tt0=b["sigma_tt0"], W1=b["W1"],
+            m_local=theory.local_wave_number(rho, run["tau"], k_curv, np.nan_to_num(k_tens)),
+            m_curv=theory.local_wave_number(rho, run["tau"], k_curv, np.zeros_like(k_curv)))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
 # one saved depth against eqn:radialM
 # --------------------------------------------------------------------------------------------
 
@@ -156,8 +220,10 @@ def _stats(err, target):
                 median=float(np.median(err)), within=float(np.mean(a <= target)))
 
 
-def analyse_depth(columns, tau, delta, nu=0.3, target=DEFAULT_TARGET) -> dict:
-    """Compare the rings of one saved depth (``read_wrinkles`` columns) with eqn:radialM."""
+def analyse_depth(columns, tau, delta, nu=0.3, target=DEFAULT_TARGET, local=None) -> dict:
+    """Compare the rings of one saved depth (``read_wrinkles`` columns) with eqn:radialM, and
+    with eqn:localMlaw on the run's own base state where ``local`` (an entry of
+    :func:`local_law`) is given."""
     rho_all = np.asarray(columns["rho"], dtype=float)
     m_all = np.asarray(columns["m"], dtype=float)
     if "wrinkled" in columns:
@@ -182,6 +248,11 @@ def analyse_depth(columns, tau, delta, nu=0.3, target=DEFAULT_TARGET) -> dict:
         return out
     m_th = theory.radial_wave_number(rho, tau, delta)
     err = m / m_th - 1.0
+    if local is not None:
+        m_loc = np.interp(rho, local["rho"], local["m_local"])
+        err_loc = m / m_loc - 1.0
+    else:
+        m_loc = err_loc = np.full_like(m, np.nan)
     err_fft = np.where(m_fft > 0, m_fft / m_th - 1.0, np.nan)
     xi = rho / math.sqrt(delta)
     norm = theory.normalize_wave_number(m, tau, delta, nu)
@@ -197,6 +268,8 @@ def analyse_depth(columns, tau, delta, nu=0.3, target=DEFAULT_TARGET) -> dict:
                   m_fft=None if not np.isfinite(m_fft[i]) else int(round(m_fft[i])),
                   m_err=None if not np.isfinite(m_err[i]) else float(m_err[i]),
                   m_ft=float(m_th[i]), error=float(err[i]),
+                  m_local=None if not np.isfinite(m_loc[i]) else float(m_loc[i]),
+                  error_local=None if not np.isfinite(err_loc[i]) else float(err_loc[i]),
                   error_fft=None if not np.isfinite(err_fft[i]) else float(err_fft[i]),
                   normalized=float(norm[i]), normalized_ft=float(norm_th[i]),
                   region="curvature" if curv[i] else "tension", in_theory_zone=bool(in_zone[i]))
@@ -218,6 +291,8 @@ def analyse_depth(columns, tau, delta, nu=0.3, target=DEFAULT_TARGET) -> dict:
         tension=_stats(err[~curv], target),
         all_rings=_stats(err, target),
         curvature_fft=_stats(err_fft[fft_ok], target),
+        local_law=_stats(err_loc[np.isfinite(err_loc)], target),
+        local_law_curvature=_stats(err_loc[np.isfinite(err_loc) & curv], target),
         normalized_curvature=_stats(err_norm[curv], target),
         outside_theory_zone=int(np.sum(~in_zone)),
         coverage=coverage,
@@ -290,6 +365,21 @@ def explain(result, onset=None, nt=None, step=None) -> list[str]:
                         if where > 0.85 else "")
                      + ("; this ring is close to rho_bar, where K_tens is still comparable "
                         "to K_curv" if worst["rho"] < 1.3 * result["rho_bar"] else "") + ".")
+    loc = result.get("local_law") or {}
+    if loc.get("n"):
+        rings = [r for r in result["rings"] if r["m_local"] is not None]
+        lo, hi = min(r["m_local"] for r in rings), max(r["m_local"] for r in rings)
+        ft_lo, ft_hi = min(r["m_ft"] for r in rings), max(r["m_ft"] for r in rings)
+        notes.append(f"eqn:localMlaw on femshell's own base state (finite delta) gives m = "
+                     f"{lo:.0f} .. {hi:.0f} over the wrinkled rings (eqn:radialM: {ft_lo:.0f} .. "
+                     f"{ft_hi:.0f}); femshell's count is within {100 * loc['median_abs']:.1f} % "
+                     f"of it at the median (max {100 * loc['max_abs']:.0f} %, "
+                     f"{100 * loc['within']:.0f} % of {loc['n']} rings within "
+                     f"{100 * result['target']:.0f} %)"
+                     + ("; the spread of the local law across the zone against a constant count "
+                        "says the pattern has not adapted its wave number to the local stiffness "
+                        "(one mode carried from the onset)"
+                        if len({r['m'] for r in rings}) == 1 and hi > 1.3 * lo else "") + ".")
     f = result["curvature_fft"]
     if f["n"] and c["n"] and f["median_abs"] < 0.5 * c["median_abs"]:
         notes.append(f"the dominant Fourier mode m_fft is closer (median |error| "
@@ -374,6 +464,14 @@ def figure_for_run(run, results, out_dir, m_nt=None) -> Path | None:
     plot_wave_number_profiles(with_rings, run["tau"], m_nt=m_nt, ax=ax0)
     ax0.set_title(rf"{run['label']}: $\tau = {run['tau']:.4g}$, counted $m$ vs eqn. radialM")
     colors = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, max(len(with_rings), 1)))
+    for k, r in enumerate(sorted((r for r in results if r["rings_wrinkled"]),
+                                 key=lambda r: r["delta"])):
+        pts = [(g["rho"], g["m_local"]) for g in r["rings"] if g["m_local"] is not None]
+        if pts:
+            ax0.plot(*zip(*pts), "--", color=colors[k], lw=1.2,
+                     label=(r"localMlaw on own base state" if k == 0 else None))
+    if any(g["m_local"] is not None for r in results for g in r.get("rings", [])):
+        ax0.legend(fontsize=7, frameon=False)
     target = results[0]["target"]
     ax1.axhspan(-100 * target, 100 * target, color="0.9", zorder=0,
                 label=rf"$\pm{100 * target:.0f}\,\%$ target")
@@ -575,6 +673,11 @@ def _run_markdown(run, target) -> list[str]:
                   f"| rings within target, rho > rho_bar | {_pct(c['within'])} | - |",
                   f"| median / max abs error, rho <= rho_bar | {_pct(t['median_abs'])} / "
                   f"{_pct(t['max_abs'])} | - |",
+                  f"| vs eqn:localMlaw on femshell's base state: median / max abs error, all "
+                  f"wrinkled rings | {_pct(r['local_law']['median_abs'])} / "
+                  f"{_pct(r['local_law']['max_abs'])} | - |",
+                  f"| same, rho > rho_bar | {_pct(r['local_law_curvature']['median_abs'])} / "
+                  f"{_pct(r['local_law_curvature']['max_abs'])} | - |",
                   f"| m_fft: median abs error, rho > rho_bar | "
                   f"{_pct(r['curvature_fft']['median_abs'])} | - |",
                   f"| collapse m (t/delta_dim)^1/2 vs 1.743 [12(1-nu^2)]^1/4 xi^3/2: median "
@@ -582,13 +685,15 @@ def _run_markdown(run, target) -> list[str]:
                   "", "Per ring (region: rho vs rho_bar; the collapse law is the curvature-only "
                   "EQ:FFT_normalization, so it undershoots eq. radialM in the tension region):", "",
                   "| rho | xi | region | m | m_fft | m_err | m_FT (radialM) | error | "
+                  "m_local (localMlaw, own base state) | error | "
                   "m (t/delta_dim)^1/2 | collapse law |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for g in r["rings"]:
             flag = "" if g["in_theory_zone"] else " (outside zone)"
             lines.append(f"| {g['rho']:.3f} | {g['xi']:.3f} | {g['region']}{flag} | {g['m']:.4g} | "
                          f"{_g(g['m_fft'], 'd')} | {_g(g['m_err'], '.2g')} | {g['m_ft']:.1f} | "
-                         f"{_pct(g['error'], True)} | {g['normalized']:.3f} | "
+                         f"{_pct(g['error'], True)} | {_g(g['m_local'], '.1f')} | "
+                         f"{_pct(g['error_local'], True)} | {g['normalized']:.3f} | "
                          f"{g['normalized_ft']:.3f} |")
         lines += ["", "Why it differs (computed from the numbers above):", ""]
         lines += [f"- {n}" for n in r["notes"]]
@@ -598,7 +703,7 @@ def _run_markdown(run, target) -> list[str]:
     return lines
 
 
-def build_report(run_dirs, out_dir, target=DEFAULT_TARGET, nt=True) -> dict:
+def build_report(run_dirs, out_dir, target=DEFAULT_TARGET, nt=True, local=True) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = []
@@ -611,11 +716,12 @@ def build_report(run_dirs, out_dir, target=DEFAULT_TARGET, nt=True) -> dict:
         if run["tau"] is not None:
             run["nt"] = near_threshold_reference(run) if nt and run["indenter"] in (
                 "point", "flat") else None
+            run["local_law"] = local_law(run) if local else {}
             for delta in sorted(run["wrinkles"]):
                 if delta <= 0:
                     continue
                 result = analyse_depth(run["wrinkles"][delta], run["tau"], delta, run["nu"],
-                                       target)
+                                       target, local=run["local_law"].get(delta))
                 result["target_case"] = any(
                     math.isclose(run["tau"], t, rel_tol=TAU_RTOL) and abs(delta - d) <= DEPTH_ATOL
                     for t, d in TARGET_CASES)
@@ -644,7 +750,7 @@ def build_report(run_dirs, out_dir, target=DEFAULT_TARGET, nt=True) -> dict:
 def _jsonable(value):
     from femshell.rundir import _jsonable as plain
 
-    return plain(value, drop=("wrinkles", "steps", "saved_steps", "summary"))
+    return plain(value, drop=("wrinkles", "steps", "saved_steps", "summary", "local_law"))
 
 
 def run_scenes(scenes, out_dir) -> list[Path]:
@@ -674,11 +780,14 @@ def main(argv=None) -> int:
                         help="relative error target over rho > rho_bar (default 0.15)")
     parser.add_argument("--no-nt", action="store_true",
                         help="skip the 1D near-threshold onset (it solves 1D problems)")
+    parser.add_argument("--no-local-law", action="store_true",
+                        help="skip eqn:localMlaw on the saved states (it rebuilds each run's mesh)")
     args = parser.parse_args(argv)
     run_dirs = list(args.runs) + run_scenes(args.run, args.out)
     if not run_dirs:
         parser.error("give at least one RUN_DIR or --run SCENE")
-    report = build_report(run_dirs, args.out, target=args.target, nt=not args.no_nt)
+    report = build_report(run_dirs, args.out, target=args.target, nt=not args.no_nt,
+                          local=not args.no_local_law)
     print(f"wrote {args.out / 'report.md'} and report.json ({len(report['runs'])} run(s))")
     return 0
 
