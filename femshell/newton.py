@@ -24,15 +24,19 @@ the norm of the reduced pressure load at full pressure, O(1) and independent of 
 ``max(1, ‖R_y(y0)‖₂)`` when the problem has none.  Converged when ``r <= rtol``, or when the full
 unshifted Newton step is tiny, ``‖Δy‖_∞ <= stol (1 + ‖y‖_∞)``, while ``r <= rtol_stagnation``
 (round-off stagnation), or when ``r <= rtol_stagnation``, the unshifted step had to be
-backtracked, and its Newton decrement ``-g·p / 2`` (the quadratic model's estimate of the
-energy still to gain) is below the energy's round-off ``1e3 eps |E|`` (energy stagnation:
+backtracked, and either its Newton decrement ``-g·p / 2`` (the quadratic model's estimate of the
+energy still to gain) is below the energy's round-off ``1e3 eps |E|``, or three such damped
+steps in a row gained less than that each, or the line search found no step along which the
+energy decreases beyond round-off or the residual decreases (energy stagnation:
 along a nearly neutral mode -- a wrinkle pattern's slow drift -- the full step overshoots and
 damped steps crawl on at round-off in energy.  Measured on the default scene's step 4.51 -> 5:
-before this rule 83 iterations (321 s), 69 of them crawling from ``r = 1.8e-8`` to ``1.5e-10``
-at ``1e-13`` in energy each; with it 18 iterations (88 s), stopped at ``r = 6.6e-8``, the
-energy 1.7e-10 (1.7e-12 relative) above the crawled state's, the indentation force within
-2e-10 relative, the same wave number -- the states differ by 2 % of ``max |x|`` along the
-pattern's neutral drift).  Otherwise :class:`NewtonFailure` is raised: a non-equilibrium state is
+before these rules 83 iterations (321 s), 69 of them crawling from ``r = 1.8e-8`` to
+``1.5e-10`` at ``1e-13`` in energy each; with the decrement rule 18 iterations (88 s), stopped
+at ``r = 6.6e-8``, the energy 1.7e-10 (1.7e-12 relative) above the crawled state's, the
+indentation force within 2e-10 relative, the same wave number -- the states differ by 2 % of
+``max |x|`` along the pattern's neutral drift.  From a slightly different state at 4.51 the
+decrement stayed above round-off while steps of 1e-3 crawled on (100 iterations, a failure); the
+three-flat-steps rule stopped that one after 19 iterations at ``r = 1.9e-8``).  Otherwise :class:`NewtonFailure` is raised: a non-equilibrium state is
 never returned silently.
 """
 
@@ -199,7 +203,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     history = []
     mu, step, t0 = 0.0, 0.0, time.perf_counter()
     flat_tol = 1e3 * np.finfo(float).eps      # relative energy round-off (line search, stop)
-    stagnated = False
+    stagnated, flat_steps = False, 0
     solver = shared_solver(symmetric=True, n=y.size)   # one symbolic analysis per problem size
     if reuse is None:
         reuse = os.environ.get("FEMSHELL_REUSE", "0") == "1"
@@ -259,9 +263,15 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                     break
             alpha *= 0.5
             if alpha < min_alpha:
+                if mu == 0.0 and res <= rtol_stagnation:
+                    break              # no descent left above round-off: energy stagnation
                 raise NewtonFailure(f"newton: line search failed at iteration {k} (residual "
                                     f"{res:.3e}); try a smaller load step", y, history)
+        if alpha < min_alpha:
+            stagnated = True
+            break
         decrement = -0.5 * slope    # the quadratic model's E(y) - E(y*): unshifted, the gap
+        decrease = energy - e_try
         y, g, energy = y_try, g_try, e_try
         res = np.linalg.norm(g) / ref
         record(k, alpha)
@@ -270,8 +280,10 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
             mu = mu / 10.0 if mu / 10.0 >= mu_min else 0.0
         if shift_used == 0.0 and alpha == 1.0 and step <= stol and res <= rtol_stagnation:
             break
-        if (shift_used == 0.0 and alpha < 1.0 and res <= rtol_stagnation
-                and decrement <= flat_tol * max(1.0, abs(energy))):
+        round_off = flat_tol * max(1.0, abs(energy))
+        damped = shift_used == 0.0 and alpha < 1.0 and res <= rtol_stagnation
+        flat_steps = flat_steps + 1 if damped and decrease <= round_off else 0
+        if damped and (decrement <= round_off or flat_steps >= 3):
             stagnated = True
             break
     else:

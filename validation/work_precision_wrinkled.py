@@ -10,8 +10,9 @@ follows a wrinkled minimum to delta = 5.  The scene (``scene_text``) is run by
 * the wall time of ``run_scene`` (``time.perf_counter``, a single run: mesh (cached per run folder),
   model, pressurize, indent with the follower, the wrinkle counts of the saved depths), and the load
   average ``os.getloadavg()`` before and after;
-* triangles, dofs, Newton iterations of every step in ``steps.csv`` (the onset bisection's own
-  solves are not rows of steps.csv and are not counted), the onset (``delta_c``, ``m_c`` of
+* triangles, dofs, Newton iterations: the sum of ``steps.csv``'s ``newton_iterations``
+  (converged steps, including the damped Newton after a perturbation; failed attempts whose step
+  was halved and the onset bisection's solves are not counted), the onset (``delta_c``, ``m_c`` of
   ``summary.json``);
 * at each saved depth: energy and force (``steps.csv``), the wave number of the state, and the
   ring-by-ring wrinkle count m(rho) (``wrinkles.csv``), its wrinkled zone and dominant m.
@@ -244,6 +245,8 @@ def read_run(folder):
     rec["newton_iterations"] = int(sum(_float(r.get("newton_iterations")) for r in steps
                                        if math.isfinite(_float(r.get("newton_iterations")))))
     indent_rows = [r for r in steps if r.get("stage") == "indent"]
+    press = [r for r in steps if r.get("stage") == "pressurize"]
+    rec["energy_pressurized"] = _float(press[-1]["energy"]) if press else math.nan
     rec["indent_steps"] = len(indent_rows)
     rec["kicks"] = int(sum(_float(r.get("kicks")) for r in indent_rows
                            if math.isfinite(_float(r.get("kicks")))))
@@ -276,7 +279,10 @@ def compare(case, ref):
         if r is None:
             continue
         m_err = m_rho_error(case["wrinkles"], ref["wrinkles"], float(key))
+        work = d["energy"] - case["energy_pressurized"]
+        work_ref = r["energy"] - ref["energy_pressurized"]
         errs[key] = dict(energy_error=relative_error(d["energy"], r["energy"]),
+                         work_error=relative_error(work, work_ref),
                          force_error=relative_error(d["force"], r["force"]),
                          m_error=m_err["median"], m_error_max=m_err["max"],
                          m_rings=m_err["rings"], m_exact=m_err["exact"],
@@ -513,11 +519,17 @@ def report(meta, cases, skipped, ref, out):
     else:
         lines += [f"**Reference**: Morley + P2 level {ref['level']} ({ref['triangles']} triangles, "
                   f"{ref['dofs']} dofs, {ref['wall_s']:.0f} s), the finest Morley + P2 case that "
-                  "finished.  Errors at delta = 5: energy `|E - E_ref| / |E_ref|` and force "
+                  "finished.  Errors at delta = 5: energy `|E - E_ref| / |E_ref|`, the same for "
+                  "the indentation work `E(5) - E_p` (E_p: the pressurized state's energy; "
+                  "E(5) itself passes through zero near delta = 4.85, which inflates the relative "
+                  "energy error), and force "
                   "`|F - F_ref| / |F_ref|` (steps.csv), m(rho): the median over the rings both "
                   "runs call wrinkled of `|m - m_ref| / m_ref` (wrinkles.csv; `rings` = how many; "
                   "`+run/+ref` = rings wrinkled in one run only); `dom. m` = the most frequent m "
-                  "over the wrinkled rings (`ok` if it equals the reference's); `state at 5`: "
+                  "over the wrinkled rings (`ok` if it equals the reference's); `Newton its`: the sum of steps.csv's "
+                  "`newton_iterations` (converged steps with their post-perturbation damped "
+                  "Newton; failed, halved attempts and the onset bisection not counted -- the wall "
+                  "time has them); `state at 5`: "
                   "whether the follower ended on a minimum or kept a saddle (steps.csv "
                   "`minimum`).", ""]
     lines += [f"**Timing caveat.**  Each wall time is a *single run* of `run_scene` "
@@ -529,16 +541,16 @@ def report(meta, cases, skipped, ref, out):
               "variants are more trustworthy than absolute times." if cases else
               "No case was run.", ""]
     lines += ["| element | in-plane | level | triangles | dofs | status | wall s | Newton its / "
-              "indent steps | delta_c | m_c | E(5) | E error | F error | m(rho) error (rings, "
+              "indent steps | delta_c | m_c | E(5) | E error | E(5) - E_p error | F error | m(rho) error (rings, "
               "+run/+ref) | dom. m | zone rho | state at 5 | load before / after |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in rows:
         la, lb = c["loadavg_before"], c["loadavg_after"]
         load = f"{la[0]:.2f} / {lb[0]:.2f}"
         if c["status"] != "complete":
             lines.append(f"| {c['element']} | {c['inplane']} | {c['level']} | "
                          f"{c.get('triangles') or '-'} | {c.get('dofs') or '-'} | **failed**: "
-                         f"{c['error']} | {c['wall_s']:.0f} | - | - | - | - | - | - | - | - | - "
+                         f"{c['error']} | {c['wall_s']:.0f} | - | - | - | - | - | - | - | - | - | - "
                          f"| - | {load} |")
             continue
         d = c["depths"].get(dk, {})
@@ -558,6 +570,7 @@ def report(meta, cases, skipped, ref, out):
             f"| {_fmt(on.get('delta_c'), '.4f')} | {on.get('m_c', '-')} | "
             f"{_fmt(d.get('energy'), '.7g')} | "
             f"{'reference' if is_ref else _fmt(e.get('energy_error'))} | "
+            f"{'reference' if is_ref else _fmt(e.get('work_error'))} | "
             f"{'reference' if is_ref else _fmt(e.get('force_error'))} | {m_txt} | {dom_txt} | "
             f"{_fmt(z[0], '.2f')}-{_fmt(z[1], '.2f')} | "
             f"{'minimum' if d.get('minimum') == 'True' else '**saddle**'} | {load} |")
@@ -589,7 +602,7 @@ def report(meta, cases, skipped, ref, out):
                      f"{c['saddles_kept']} saddles kept")
     lines.append("")
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig, axes = plt.subplots(1, 3, figsize=(17, 4.8))
     style = {("morley", "P2"): "o-", ("morley", "P1"): "o--",
              ("argyris", "P2"): "s-", ("argyris", "P1"): "s--"}
     floor = {}
@@ -599,7 +612,7 @@ def report(meta, cases, skipped, ref, out):
         if not vr:
             continue
         t = np.array([c["wall_s"] for c in vr])
-        for ax, key in zip(axes, ("energy_error", "m_error")):
+        for ax, key in zip(axes, ("energy_error", "m_error", "work_error")):
             e = np.array([c["errors"][dk][key] for c in vr], dtype=float)
             zero = ~(e > 0)
             e_plot = e.copy()
@@ -610,20 +623,27 @@ def report(meta, cases, skipped, ref, out):
             if zero.any():
                 ax.loglog(t[zero], e_plot[zero], "o", mfc="white", color=line.get_color())
             for c, ti, ei in zip(vr, t, e_plot):
-                ax.annotate(f"L{c['level']}", (ti, ei), textcoords="offset points",
+                saddle = c["depths"].get(dk, {}).get("minimum") != "True"
+                ax.annotate(f"L{c['level']}" + (" (saddle)" if saddle else ""), (ti, ei),
+                            textcoords="offset points",
                             xytext=(4, 4), fontsize=8, color=line.get_color())
     ref_txt = "no reference" if ref is None else f"ref: Morley + P2 level {ref['level']}"
     axes[0].set_ylabel("|E - E_ref| / |E_ref| at delta = 5")
     axes[1].set_ylabel("median over rings |m - m_ref| / m_ref at delta = 5")
-    for ax, title in zip(axes, ("energy", "wrinkle count m(rho)")):
+    axes[2].set_ylabel("rel. error of E(5) - E_pressurized")
+    for ax, title in zip(axes, ("energy", "wrinkle count m(rho)", "indentation work")):
         ax.set_xlabel("wall time of run_scene, s (single run, loaded 2-core VM)")
         ax.set_title(f"{title} ({ref_txt}; labels: level)", fontsize=10)
         if ax.lines:
             ax.legend(fontsize=8)
         ax.grid(True, which="both", lw=0.3, alpha=0.5)
+        ax.margins(0.2)
     if "m_error" in floor:
         axes[1].text(0.02, 0.02, f"open markers at {floor['m_error']:g}: error 0 (m(rho) equal "
                      "on every common ring)", transform=axes[1].transAxes, fontsize=8)
+    if "work_error" in floor:
+        axes[2].text(0.02, 0.02, f"open markers at {floor['work_error']:g}: error 0",
+                     transform=axes[2].transAxes, fontsize=8)
     if "energy_error" in floor:
         axes[0].text(0.02, 0.02, f"open markers at {floor['energy_error']:g}: error 0",
                      transform=axes[0].transAxes, fontsize=8)
