@@ -247,7 +247,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                      lo=-2, hi=6),
         "punch_layer": Key("bool", "-", True, "true | false", "resolve the bending layer at a "
                            "flat punch's rim (width 2^(1/2)/tau): the force to < 1e-3, at the "
-                           "cost of more triangles near the rim (+66 % on the default scene)"),
+                           "cost of more triangles near the rim (the default scene, which "
+                           "turns it off: 65.8k -> 76.8k, +17 %)"),
     },
     "solver": {
         "tol": Key("float", "-", 1e-9, "[1e-14, 1e-3]", "Newton tolerance on the scaled residual "

@@ -48,6 +48,13 @@ def test_m_rho_error_of_a_different_wave_number(wpw):
     assert wpw.m_rho_error(REF, REF, 5.0)["median"] == 0.0
 
 
+def test_wrinkled_flag_as_femshell_writes_it(wpw):
+    # wrinkles.csv holds the flag as 1 / 0 (WrinkleCount.to_rows)
+    run = [dict(r, wrinkled="1" if r["wrinkled"] == "True" else "0") for r in RUN]
+    assert wpw.m_rho_error(run, REF, 5.0) == wpw.m_rho_error(RUN, REF, 5.0)
+    assert wpw.zone(run, 5.0) == wpw.zone(RUN, 5.0)
+
+
 def test_other_depths_and_no_common_ring(wpw):
     both = REF + _table(4.0, [(1.0, 30, True)])
     assert wpw.m_rho_error(both, REF, 5.0)["median"] == 0.0     # the delta = 4 row is ignored

@@ -198,3 +198,25 @@ def test_onset_band_recipe_brackets_the_1d_onset_within_one_percent():
                          tol=1e-3)
     assert onset.delta_c == pytest.approx(delta_c, rel=0.01), onset.delta_c
     assert abs(onset.m_c - m_c) <= 1, onset.m_c
+
+
+# The default cap's onset against the 1D NT (slow: ~12 min)
+# ---------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_default_cap_onset_on_argyris_matches_the_1d_near_threshold_analysis():
+    # The acceptance on the default tau = 188 cap (flat 5 mm punch): m_c within +-1 and
+    # delta_c within 1 % of the 1D NT analysis of the same cap (delta_c = 2.74124, m_c = 18).
+    # Argyris + P2 on recipe_for(..., onset_band=True, level=-1) with max_radial_aspect = 4
+    # (32.2k triangles, 128 / 256 sectors at rho = 0.5 / 1.0), validation/onset_elements.py:
+    # measured delta_c = 2.74135 in [2.74124, 2.74145] (+0.004 %), m_c = 18, the next pairs
+    # m = 19, 17, 20 -- the 1D neutral curve's order.  (Morley on the default scene's own mesh:
+    # 2.72583, m_c = 20; with twice the sectors in the band 2.72346, m_c = 20 again: Morley's
+    # softening, not the azimuthal resolution; on the tau = 60 cap Morley's m_c goes 12, 11, 10
+    # over levels -1, 0, 1: validation/reports/work_precision_wrinkled/.)
+    onset_elements = validation_script("onset_elements")
+    result = onset_elements.onset_of("argyris-1-aspect4", (0.99, 1.0, 1.01))
+    assert result["inertia"]["0.990"] == 0
+    assert result["located"], result
+    assert abs(result["m_c"] - onset_elements.M_C_1D) <= 1, result
+    assert result["delta_c"] == pytest.approx(onset_elements.DELTA_C_1D, rel=0.01), result
