@@ -344,16 +344,10 @@ def report(meta, cases, skipped, out):
     notes = out / "notes.md"
     if notes.exists():                      # hand-written reading of the numbers, kept on re-runs
         lines += [notes.read_text().strip(), ""]
-    lines += ["## Wrinkled state: not done", "",
+    lines += ["## Wrinkled state", "",
               "The issue's second half -- m(rho) and the energy of a wrinkled state against a "
-              "finest-mesh reference -- was **not run**.  A wrinkled reference needs a fine 2D "
-              "run past the onset (delta_c = 2.7-3.8 on this cap, with stability checks, the onset "
-              "bisection and the switch to the wrinkled branch): the packaged default scene alone, "
-              "on 43.5k triangles, took 26 min on this machine, and a finest-mesh reference plus "
-              "two or three coarser levels would take tens of minutes per level, beyond this "
-              "study's ~20-minute compute budget on a 2-core VM shared with a long background "
-              "run.  No numbers for it are given here; nothing in this report is extrapolated "
-              "to the wrinkled branch.", ""]
+              "finest-mesh reference -- is `validation/work_precision_wrinkled.py` "
+              "(report: `validation/reports/work_precision_wrinkled/`).", ""]
     (out / "report.md").write_text("\n".join(lines) + "\n")
 
 

@@ -121,6 +121,14 @@ def parse(element, inplane, level):
     return parse_scene(tomllib.loads(scene_text(element, inplane, level)))
 
 
+def energy_pressurized_1d(tau=TAU, nu=NU, cap=CAP):
+    """Energy of the pressurized (delta = 0) cap by the converged 1D solver (~1 s): an exact
+    value for the 2D ``E_p``, which every case's total energy carries."""
+    from femshell.axisym import solve_cap
+
+    return float(solve_cap(tau, nu, cap, 0.0).energy)
+
+
 def case_dir(work, element, inplane, level) -> Path:
     return Path(work) / f"{element}-{inplane}-L{int(level)}"
 
@@ -424,6 +432,8 @@ def main(argv=None):
                 time_exponent=TIME_EXPONENT, max_predicted_s=args.max_predicted,
                 deadline=args.deadline, scene_template=scene_text("ELEMENT", "INPLANE", 0),
                 started=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+    meta["energy_pressurized_1d"] = (old["meta"].get("energy_pressurized_1d") if old else None) \
+        or energy_pressurized_1d()
     if old is not None:
         meta["started"] = old["meta"].get("started", meta["started"])
         meta["finished"] = old["meta"].get("finished")
@@ -522,8 +532,10 @@ def report(meta, cases, skipped, ref, out):
                   "finished.  Errors at delta = 5: energy `|E - E_ref| / |E_ref|`, the same for "
                   "the indentation work `E(5) - E_p` (E_p: the pressurized state's energy; "
                   "E(5) itself passes through zero near delta = 4.85, which inflates the relative "
-                  "energy error), and force "
-                  "`|F - F_ref| / |F_ref|` (steps.csv), m(rho): the median over the rings both "
+                  "energy error); `E_p - E_p,1D`: the pressurized state's energy minus "
+                  f"the converged 1D solver's ({meta.get('energy_pressurized_1d', math.nan):.6f}), "
+                  "an exact check of the offset every total energy carries; force error "
+                  "`|F - F_ref| / |F_ref|` (steps.csv); m(rho): the median over the rings both "
                   "runs call wrinkled of `|m - m_ref| / m_ref` (wrinkles.csv; `rings` = how many; "
                   "`+run/+ref` = rings wrinkled in one run only); `dom. m` = the most frequent m "
                   "over the wrinkled rings (`ok` if it equals the reference's); `Newton its`: the sum of steps.csv's "
@@ -541,16 +553,16 @@ def report(meta, cases, skipped, ref, out):
               "variants are more trustworthy than absolute times." if cases else
               "No case was run.", ""]
     lines += ["| element | in-plane | level | triangles | dofs | status | wall s | Newton its / "
-              "indent steps | delta_c | m_c | E(5) | E error | E(5) - E_p error | F error | m(rho) error (rings, "
+              "indent steps | delta_c | m_c | E_p - E_p,1D | E(5) | E error | E(5) - E_p error | F error | m(rho) error (rings, "
               "+run/+ref) | dom. m | zone rho | state at 5 | load before / after |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in rows:
         la, lb = c["loadavg_before"], c["loadavg_after"]
         load = f"{la[0]:.2f} / {lb[0]:.2f}"
         if c["status"] != "complete":
             lines.append(f"| {c['element']} | {c['inplane']} | {c['level']} | "
                          f"{c.get('triangles') or '-'} | {c.get('dofs') or '-'} | **failed**: "
-                         f"{c['error']} | {c['wall_s']:.0f} | - | - | - | - | - | - | - | - | - | - "
+                         f"{c['error']} | {c['wall_s']:.0f} | - | - | - | - | - | - | - | - | - | - | - "
                          f"| - | {load} |")
             continue
         d = c["depths"].get(dk, {})
@@ -568,6 +580,7 @@ def report(meta, cases, skipped, ref, out):
             f"| {c['element']} | {c['inplane']} | {c['level']} | {c['triangles']} | {c['dofs']} | "
             f"{c['status']} | {c['wall_s']:.0f} | {c['newton_iterations']} / {c['indent_steps']} "
             f"| {_fmt(on.get('delta_c'), '.4f')} | {on.get('m_c', '-')} | "
+            f"{_fmt(c['energy_pressurized'] - meta.get('energy_pressurized_1d', math.nan), '+.4f')} | "
             f"{_fmt(d.get('energy'), '.7g')} | "
             f"{'reference' if is_ref else _fmt(e.get('energy_error'))} | "
             f"{'reference' if is_ref else _fmt(e.get('work_error'))} | "
