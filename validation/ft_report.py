@@ -468,8 +468,8 @@ def figure_for_run(run, results, out_dir, m_nt=None) -> Path | None:
                                  key=lambda r: r["delta"])):
         pts = [(g["rho"], g["m_local"]) for g in r["rings"] if g["m_local"] is not None]
         if pts:
-            ax0.plot(*zip(*pts), "--", color=colors[k], lw=1.2,
-                     label=(r"localMlaw on own base state" if k == 0 else None))
+            ax0.plot(*zip(*pts), ":", color=colors[k], lw=2.0,
+                     label=(r"eqn. localMlaw on own base state (dotted)" if k == 0 else None))
     if any(g["m_local"] is not None for r in results for g in r.get("rings", [])):
         ax0.legend(fontsize=7, frameon=False)
     target = results[0]["target"]
