@@ -36,8 +36,9 @@ at ``r = 6.6e-8``, the energy 1.7e-10 (1.7e-12 relative) above the crawled state
 indentation force within 2e-10 relative, the same wave number -- the states differ by 2 % of
 ``max |x|`` along the pattern's neutral drift.  From a slightly different state at 4.51 the
 decrement stayed above round-off while steps of 1e-3 crawled on (100 iterations, a failure); the
-three-flat-steps rule stopped that one after 19 iterations at ``r = 1.9e-8``).  Otherwise :class:`NewtonFailure` is raised: a non-equilibrium state is
-never returned silently.
+three-flat-steps rule stopped that one after 19 iterations at ``r = 1.9e-8``).  Such a stop is
+logged and the residual reached is returned.  Otherwise :class:`NewtonFailure` is raised: a
+non-equilibrium state is never returned silently.
 """
 
 import logging

@@ -94,10 +94,13 @@ def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[st
     and the wrinkle amplitude ``W1 = 2^(1/2) rms(W - W0)`` (the amplitude of a pure
     ``W1 cos(m theta)``); ``d^2 W0 / d rho^2`` and ``d W1 / d rho`` are the derivatives of local
     quadratic least-squares fits over ``window`` rings (Savitzky-Golay; exact for quadratics --
-    the rings should be no coarser than the mesh, the window at least two radial elements wide).  ``W`` is the P1 interpolant of the vertex values: on an axisymmetric
-    state the polar mesh imprints a small ``W1`` (measured 2e-6 to 2.5e-3 over ``rho = 0.5 ... 3``
-    on a 592-triangle cap), so ``W1' / W1`` means something only where wrinkles are.  These are the functions the paper's FT analysis writes its stiffnesses
-    with (``K_curv = (1 - W0'')^2``, eqn:Kcurv; ``K_tens = sigma_rr0 (W1'/W1)^2``, eqn:Ktens), so
+    the rings should be no coarser than the mesh, the window at least two radial elements
+    wide).  ``W`` is the P1 interpolant of the vertex values: on an axisymmetric state the polar
+    mesh imprints a small ``W1`` (measured 2e-6 to 2.5e-3 over ``rho = 0.5 ... 3`` on a
+    592-triangle cap), so ``W1' / W1`` means something only where wrinkles are.
+
+    These are the functions the paper's FT analysis writes its stiffnesses with
+    (``K_curv = (1 - W0'')^2``, eqn:Kcurv; ``K_tens = sigma_rr0 (W1'/W1)^2``, eqn:Ktens), so
     that :func:`femshell.theory.local_wave_number` of them is eqn:localMlaw evaluated on
     femshell's own state -- the finite-``delta`` prediction the paper draws dashed in
     FIG:normalization, against which a counted ``m(rho)`` can be read at depths where the
@@ -129,7 +132,7 @@ def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[st
         raise ValueError(f"radii must be a 1D array of >= 3 radii, got shape {radii.shape}")
     spacing = np.diff(radii)
     if not np.allclose(spacing, spacing[0], rtol=1e-9, atol=0.0) or spacing[0] <= 0:
-        raise ValueError("radii must be increasing and equally spaced (central differences)")
+        raise ValueError("radii must be increasing and equally spaced (the derivative fits)")
     interpolate = _p1_interpolator(model, (model.nodal_deflection(x),
                                            *model.nodal_membrane_stress(x)))
     fields = {}
