@@ -24,6 +24,14 @@ def validation_script(name):
     return module
 
 
+def vertex_deflection_dofs(model):
+    """Global indices of the deflection's vertex-value dofs, in vertex order (shape
+    ``(n_vertices,)``): where a test sets ``W`` at the mesh vertices."""
+    import numpy as np
+
+    return np.arange(model.n_dofs)[model.deflection_dofs][model.deflection_basis.nodal_dofs[0]]
+
+
 #: the coarse cap of the wrinkling / follower fast tests: tau = 20, radius 5, far below onset
 TINY_TAU, TINY_CAP = 20.0, 5.0
 

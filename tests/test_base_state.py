@@ -8,9 +8,7 @@ from femshell.mesh import polar_mesh, recipe_for
 from femshell.model import ShellModel
 from femshell.postprocess import base_state
 
-
-def _vertex_deflection_dofs(model):
-    return np.arange(model.n_dofs)[model.deflection_dofs][model.deflection_basis.nodal_dofs[0]]
+from conftest import vertex_deflection_dofs
 
 
 def test_base_state_of_a_known_wrinkled_field():
@@ -23,7 +21,7 @@ def test_base_state_of_a_known_wrinkled_field():
     x = np.zeros(model.n_dofs)
     px, py = model.mesh.p
     rho_v, theta_v = np.hypot(px, py), np.arctan2(py, px)
-    x[_vertex_deflection_dofs(model)] = 0.3 * rho_v ** 2 + 0.01 * rho_v * np.cos(4 * theta_v)
+    x[vertex_deflection_dofs(model)] = 0.3 * rho_v ** 2 + 0.01 * rho_v * np.cos(4 * theta_v)
     rho = np.linspace(0.5, 1.5, 11)
     b = base_state(model, x, rho)
     assert np.allclose(b["rho"], rho)

@@ -17,7 +17,7 @@ from femshell.rundir import RunDir
 from femshell.scene import parse_scene
 from femshell.wrinkles import WrinkleCount
 
-from conftest import validation_script
+from conftest import validation_script, vertex_deflection_dofs
 
 TAU, NU, CAP = 188.8, 0.3, 14.97
 
@@ -190,8 +190,7 @@ def test_local_law_on_the_runs_own_base_state(tmp_path, ft_report):
     px, py = model.mesh.p
     rho_v, theta_v = np.hypot(px, py), np.arctan2(py, px)
     x = np.zeros(model.n_dofs)
-    vertex = np.arange(model.n_dofs)[model.deflection_dofs][model.deflection_basis.nodal_dofs[0]]
-    x[vertex] = 0.3 * rho_v ** 2 + 0.01 * np.cos(4 * theta_v)
+    x[vertex_deflection_dofs(model)] = 0.3 * rho_v ** 2 + 0.01 * np.cos(4 * theta_v)
     folder = tmp_path / "local-law"
     run = RunDir(folder, scene)
     run.write_summary(status="complete", scene=scene.name,

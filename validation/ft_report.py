@@ -164,11 +164,12 @@ def local_law(run) -> dict:
     from femshell.scene import SceneError, load_scene
 
     path = Path(run["path"])
-    todo = {d: _step_at(run, d) for d in run["wrinkles"]
-            if d > 0 and _step_at(run, d) is not None
-            and np.any(np.asarray(run["wrinkles"][d].get("wrinkled", []), dtype=bool))}
     states = {}
-    for delta, row in sorted(todo.items()):
+    for delta in sorted(run["wrinkles"]):
+        row = _step_at(run, delta) if delta > 0 else None
+        if row is None or not np.any(np.asarray(run["wrinkles"][delta].get("wrinkled", []),
+                                                dtype=bool)):
+            continue
         state = path / "states" / f"step_{int(_float(row.get('step'), -1)):05d}.npz"
         if state.exists():
             states[delta] = state
@@ -198,12 +199,14 @@ def local_law(run) -> dict:
             run["problems"].append(f"local law at delta = {delta:g} not evaluated ({err})")
             continue
         k_curv = theory.curvature_stiffness(b["W0_rr"])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            k_tens = np.where(b["W1"] > 0, b["sigma_rr0"] * (b["W1_r"] / b["W1"]) ** 2, np.nan)
+        k_tens = np.zeros_like(k_curv)     # 0 where W1 vanishes (K_tens undefined there)
+        amplitude = b["W1"] > 0
+        k_tens[amplitude] = theory.tension_stiffness(b["sigma_rr0"][amplitude],
+                                                     b["W1"][amplitude], b["W1_r"][amplitude])
         k_tens = np.maximum(k_tens, 0.0)    # sigma_rr0 > 0 where wrinkled; guard round-off
         out[delta] = dict(
             rho=rho, sigma_tt0=b["sigma_tt0"], W1=b["W1"],
-            m_local=theory.local_wave_number(rho, run["tau"], k_curv, np.nan_to_num(k_tens)),
+            m_local=theory.local_wave_number(rho, run["tau"], k_curv, k_tens),
             m_curv=theory.local_wave_number(rho, run["tau"], k_curv, np.zeros_like(k_curv)))
     return out
 
