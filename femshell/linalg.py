@@ -88,6 +88,7 @@ __all__ = [
     "SingularMatrixError",
     "SparseSolver",
     "available_backends",
+    "equilibrated",
     "factorize",
     "shared_solver",
     "is_positive_definite",
@@ -212,6 +213,43 @@ def _check_symmetric(A, rtol=1e-10, seed=0):
         )
 
 
+class _UpperMap:
+    """How to gather the upper triangle of ``(A + A^T) / 2`` from ``A.data`` for one CSR pattern.
+
+    ``U.data = bincount(target, weight * A.data)``: built once per pattern (a sort of the keys,
+    ~1 s at 10M entries) and then a single O(nnz) pass per matrix, instead of a COO round trip
+    with a sort each time (measured 0.42 s per call on the default scene's 394k-dof tangent).
+    """
+
+    def __init__(self, A):
+        n = A.shape[0]
+        self.n = n
+        self.indptr = A.indptr.copy()
+        self.indices = A.indices.copy()
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))
+        cols = A.indices.astype(np.int64)
+        lo, hi = np.minimum(rows, cols), np.maximum(rows, cols)
+        diagonal = np.arange(n, dtype=np.int64) * (n + 1)      # every diagonal entry stored
+        keys, inverse = np.unique(np.concatenate((lo * n + hi, diagonal)), return_inverse=True)
+        self.target = inverse[:A.nnz].astype(np.intp)
+        self.weight = np.where(rows == cols, 1.0, 0.5)
+        self.u_indices = (keys % n).astype(np.int32)
+        self.u_indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int32)
+
+    def fits(self, A):
+        return (A.shape[0] == self.n and A.indices.size == self.indices.size
+                and np.array_equal(A.indptr, self.indptr)
+                and np.array_equal(A.indices, self.indices))
+
+    def __call__(self, A):
+        data = np.bincount(self.target, weights=self.weight * A.data,
+                           minlength=self.u_indices.size)
+        return sp.csr_matrix((data, self.u_indices, self.u_indptr), shape=(self.n, self.n))
+
+
+_UPPER_MAPS = []          # the most recent patterns, newest last
+
+
 def _upper_csr(A):
     """Upper triangle of the symmetric part ``(A + A^T) / 2``, every diagonal entry stored.
 
@@ -219,17 +257,36 @@ def _upper_csr(A):
     The pattern is the union of those of ``triu(A)`` and ``triu(A^T)``: assembled tangents
     are symmetric only to rounding, and scipy drops entries that come out exactly zero on one
     side and not the other.  Explicit zeros of ``A`` are kept, so that the pattern depends on
-    the stored pattern of ``A`` only.
-
+    the stored pattern of ``A`` only.  ``A``: CSR with sorted indices.  The gather map of the
+    last few patterns is cached (:class:`_UpperMap`): a Newton path factorizes hundreds of
+    matrices of one pattern.
     """
-    n = A.shape[0]
-    coo = A.tocoo()
-    row = np.concatenate((np.minimum(coo.row, coo.col), np.arange(n)))
-    col = np.concatenate((np.maximum(coo.row, coo.col), np.arange(n)))
-    data = np.concatenate((np.where(coo.row == coo.col, coo.data, 0.5 * coo.data), np.zeros(n)))
-    U = sp.csr_matrix((data, (row, col)), shape=(n, n))  # sums duplicates, keeps zeros
-    U.sum_duplicates()
-    return U
+    for k, upper in enumerate(_UPPER_MAPS):
+        if upper.fits(A):
+            _UPPER_MAPS.append(_UPPER_MAPS.pop(k))
+            return upper(A)
+    upper = _UpperMap(A)
+    _UPPER_MAPS.append(upper)
+    del _UPPER_MAPS[:-3]
+    return upper(A)
+
+
+def equilibrated(A):
+    """``(S A S, s)`` with ``S = diag(s)``, ``s = |diag A|^(-1/2)`` (1 where the diagonal is 0).
+
+    A congruence, so the inertia is unchanged, while the very different scales of the dofs
+    (displacements, deflections, Argyris' Hessian dofs at tau >> 1) no longer spoil PARDISO's
+    pivoting (unequilibrated, the Argyris tangent at tau = 188 gave 18 perturbed pivots and a
+    residual of 3e-3).  ``A`` sparse square; the result is CSR on ``A``'s pattern (its data
+    scaled in place of two sparse products).
+    """
+    A = sp.csr_matrix(A)
+    d = np.abs(A.diagonal())
+    d[d == 0.0] = 1.0
+    s = 1.0 / np.sqrt(d)
+    B = A.copy()
+    B.data *= np.repeat(s, np.diff(A.indptr)) * s[A.indices]
+    return B, s
 
 
 def _full_csr(A):
@@ -943,17 +1000,9 @@ def factorize(A, symmetric=True, backend="auto", equilibrate=True):
     if not (symmetric and equilibrate and sp.issparse(A) and A.ndim == 2
             and A.shape[0] == A.shape[1]):
         return solver.factorize(A)   # (and the solver's own checks of bad input)
-    # symmetric diagonal equilibration S A S, S = diag|A_ii|^(-1/2): a congruence, so the
-    # inertia is unchanged, while the very different scales of the dofs (displacements,
-    # deflections, Argyris' Hessian dofs at tau >> 1) no longer spoil PARDISO's pivoting
-    # (unequilibrated, the Argyris tangent at tau = 188 gave 18 perturbed pivots and a
-    # residual of 3e-3)
-    A = sp.csr_matrix(A)
-    d = np.abs(A.diagonal())
-    d[d == 0.0] = 1.0
-    scale = 1.0 / np.sqrt(d)
-    S = sp.diags(scale)
-    return EquilibratedFactor(solver.factorize((S @ A @ S).tocsr()), scale)
+    # symmetric diagonal equilibration (a congruence: same inertia; see equilibrated)
+    B, scale = equilibrated(A)
+    return EquilibratedFactor(solver.factorize(B), scale)
 
 
 class EquilibratedFactor:

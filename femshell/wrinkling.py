@@ -74,7 +74,7 @@ from .stability import lowest_eigenpairs, negative_eigenvalue_count
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
            "azimuthal_power", "wave_number", "mesh_rotation", "axisymmetry_defect", "imperfection",
            "switch_branch", "axisymmetric_newton", "BranchFollower", "STABILITY_COLUMNS",
-           "ASYMMETRY_TOL"]
+           "ASYMMETRY_TOL", "NEUTRAL_EIGENVALUE"]
 
 log = logging.getLogger(__name__)
 
@@ -220,7 +220,7 @@ def _indenter_constraints(model, constraints, x_p, kind, punch_radius):
 def _stability(model, cons, x, k, radii, eigen=True):
     """Stability record of the equilibrium ``x`` under ``cons``, and ``(vals, modes)``."""
     t0 = time.perf_counter()
-    K = cons.reduce_matrix(model.tangent(x))
+    K = model.reduce_tangent(model.tangent(x), cons)
     try:
         negative = negative_eigenvalue_count(K)
         singular = False
@@ -309,6 +309,14 @@ class _Bracketed(Exception):
 #: A state whose :func:`axisymmetry_defect` exceeds this has left the axisymmetric branch
 #: (measured: ~1e-15 on the branch, ~1e-2 on a wrinkled state).
 ASYMMETRY_TOL = 1e-8
+
+#: A wrinkled equilibrium whose tangent has a single negative eigenvalue this small in magnitude
+#: (``K φ = λ D φ``, ``D = diag |K|``, dimensionless) is not a saddle: the mode is the wrinkle
+#: pattern's rotation against the mesh, neutral up to the mesh's discrete symmetry (measured on
+#: the default scene at δ = 2.863: λ₁ = -3.2e-14 with the state's own m = 20, next 6.0e-7;
+#: a perturbation along it came back to the same energy, to 0.0, after 7 Newton iterations).
+#: Real instabilities near the onset are ~1e-7 and come in cos / sin pairs.
+NEUTRAL_EIGENVALUE = 1e-10
 
 
 class OnsetMonitor:
@@ -725,7 +733,7 @@ def imperfection(model, constraints, x, kind="mode", amplitude=1e-2, seed=0, mod
     record = dict(kind=kind, amplitude=float(amplitude), seed=int(seed))
     if kind == "mode":
         if mode is None:
-            K = constraints.reduce_matrix(model.tangent(x))
+            K = model.reduce_tangent(model.tangent(x), constraints)
             vals, vecs = lowest_eigenpairs(K, k=4)
             record["eigenvalue"] = float(vals[0])
             dx = constraints.Z @ vecs[:, 0]
@@ -1058,7 +1066,8 @@ class BranchFollower:
         e0 = e = problem.energy(cons.restrict(x))
         kicks, extra, x_kept, last = 0, 0, x, None
         options = self._slide_options()
-        while rec["negative_eigenvalues"] > 0 and kicks < self.max_kicks:
+        neutral = self._neutral(cons, x, rec)
+        while rec["negative_eigenvalues"] > 0 and not neutral and kicks < self.max_kicks:
             kicks += 1
             dx, last = imperfection(self.model, cons, x_kept, self.imperfection,
                                     self.amplitude * max(delta, 1e-3),
@@ -1078,15 +1087,16 @@ class BranchFollower:
                 break
             x_kept, e = x_new, result.energy
             rec = self._check(cons, x_kept)
+            neutral = self._neutral(cons, x_kept, rec)
             log.info("follow: delta %g kick %d (%s, m = %d): newton %d, energy drop %.3e, "
                      "negative %d, asymmetry %.1e", delta, kicks, last["kind"],
                      last["wave_number"], result.iterations, e0 - e,
                      rec["negative_eigenvalues"], rec["asymmetry"])
-        out = dict(rec, kicks=kicks, minimum=rec["negative_eigenvalues"] == 0,
-                   extra_iterations=extra, energy=float(e))
+        out = dict(rec, kicks=kicks, minimum=rec["negative_eigenvalues"] == 0 or neutral,
+                   neutral=neutral, extra_iterations=extra, energy=float(e))
         if kicks:
             out["energy_drop"] = float(e0 - e)
-        if rec["negative_eigenvalues"] > 0:
+        if rec["negative_eigenvalues"] > 0 and not neutral:
             log.warning("follow: the equilibrium at delta %g is a saddle (%d negative "
                         "eigenvalues) after %d perturbations", delta,
                         rec["negative_eigenvalues"], kicks)
@@ -1097,3 +1107,23 @@ class BranchFollower:
         if x_kept is not x:
             out["wave_number"] = wave_number(self.model, x_kept, self.radii)
         return x_kept, out
+
+    def _neutral(self, cons, x, rec):
+        """Whether the single negative eigenvalue of the wrinkled equilibrium ``x`` is neutral
+        (``|λ₁| <= NEUTRAL_EIGENVALUE``: the pattern's rotation, no saddle to escape).  Costs
+        one shift-invert Lanczos, only for a wrinkled state with exactly one negative eigenvalue
+        (a kick from it took 6-7 Newton iterations for an energy drop at round-off); writes
+        ``lowest_eigenvalue`` and ``lowest_wave_number`` into ``rec``."""
+        if rec["negative_eigenvalues"] != 1 or rec["asymmetry"] <= ASYMMETRY_TOL:
+            return False
+        K = self.model.reduce_tangent(self.model.tangent(x), cons)
+        vals, vecs = lowest_eigenpairs(K, k=2)   # (a shift nearer 0 than -1e-6 trips
+        # PARDISO's pivot perturbation, 1e-8: the shifted near-zero pivot ~ |shift|)
+        m = wave_number(self.model, cons.Z @ vecs[:, 0], self.radii)
+        rec.update(lowest_eigenvalue=float(vals[0]), lowest_wave_number=int(m))
+        neutral = abs(vals[0]) <= NEUTRAL_EIGENVALUE
+        if neutral:
+            log.info("follow: the single negative eigenvalue %.2e (m = %d; next %.2e) is the "
+                     "wrinkle pattern's rotation against the mesh, neutral: no kick",
+                     vals[0], m, vals[1])
+        return neutral

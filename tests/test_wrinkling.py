@@ -220,3 +220,39 @@ def test_default_cap_onset_on_argyris_matches_the_1d_near_threshold_analysis():
     assert result["located"], result
     assert abs(result["m_c"] - onset_elements.M_C_1D) <= 1, result
     assert result["delta_c"] == pytest.approx(onset_elements.DELTA_C_1D, rel=0.01), result
+
+
+@pytest.mark.parametrize("lowest, neutral", [(-3e-14, True), (-5e-9, False)])
+def test_a_single_round_off_negative_eigenvalue_of_a_wrinkled_state_is_neutral(
+        monkeypatch, lowest, neutral):
+    # The default scene at delta = 2.863 (session 5): inertia 1 negative, lambda_1 = -3.2e-14
+    # (the pattern's rotation, m = 20), next 6.0e-7; a kick along it came back to the same energy.
+    # A real saddle's eigenvalue (~1e-7 near the onset) must still be kicked.
+    import scipy.sparse as sp
+
+    import femshell.wrinkling as wr
+
+    # unit diagonal (so the Jacobi-metric eigenvalues are K's own): 2x2 blocks [[1, 1 - e],
+    # [1 - e, 1]] have the eigenvalues e and 2 - e
+    K = sp.block_diag([np.array([[1.0, 1.0 - e], [1.0 - e, 1.0]]) for e in (lowest, 6e-7)]
+                      + [sp.identity(4)]).tocsr()
+
+    class Model:
+        def tangent(self, x):
+            return K
+
+        def reduce_tangent(self, K, cons):
+            return K
+
+    class Cons:
+        Z = sp.identity(8, format="csr")
+
+    monkeypatch.setattr(wr, "wave_number", lambda model, mode, radii=None: 20)
+    follower = wr.BranchFollower.__new__(wr.BranchFollower)
+    follower.model, follower.radii = Model(), None
+    rec = dict(negative_eigenvalues=1, asymmetry=1e-2)
+    assert bool(follower._neutral(Cons(), np.zeros(8), rec)) is neutral
+    assert rec["lowest_eigenvalue"] == pytest.approx(lowest, rel=1e-2, abs=1e-15)
+    # two negative (a cos / sin pair), or an axisymmetric state: never neutral
+    assert not follower._neutral(Cons(), None, dict(negative_eigenvalues=2, asymmetry=1e-2))
+    assert not follower._neutral(Cons(), None, dict(negative_eigenvalues=1, asymmetry=1e-12))
