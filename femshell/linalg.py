@@ -89,6 +89,7 @@ __all__ = [
     "SparseSolver",
     "available_backends",
     "equilibrated",
+    "factorization_count",
     "factorize",
     "shared_solver",
     "is_positive_definite",
@@ -904,6 +905,7 @@ class SparseSolver:
         """
         start = time.perf_counter()
         A = _as_square_csr(A)
+        _COUNT[0] += 1
         if A.shape[0] == 0:
             raise ValueError("Cannot factorize an empty (0x0) matrix.")
         if self.symmetric and self.check_symmetry:
@@ -941,6 +943,13 @@ class SparseSolver:
 
 
 _SHARED = {}
+_COUNT = [0]
+
+
+def factorization_count() -> int:
+    """Numerical factorizations made by every :class:`SparseSolver` of the process so far (a
+    run's steps record the difference: the unit of cost of a Newton path on one mesh)."""
+    return _COUNT[0]
 
 
 def shared_solver(backend="auto", symmetric=True, n=0):

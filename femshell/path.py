@@ -218,7 +218,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         the state to keep -- ``x`` itself, or the minimum reached from it after perturbing a
         saddle -- and the columns it adds to the record (its ``energy`` and
         ``extra_iterations`` update the step's).  After a perturbed step the next predictor is
-        the tangent one (a secant through a branch switch would extrapolate the jump).
+        the tangent one (a secant through a branch switch would extrapolate the jump), unless
+        its optional ``predict(delta_new, delta, x)`` returns a predictor (None: the default).
 
     Returns
     -------
@@ -245,13 +246,17 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
             prev = (float(start["previous_delta"]), start["previous_state"])
     targets = [d for d in depths if d > delta + 1e-12]
     saved = []
+    predict = getattr(follower, "predict", None)
     while targets:
         target = targets[0]
         d_new = min(delta + step, target)
         if target - d_new < 0.5 * step:       # do not leave a sliver before the target
             d_new = target
         cons = admissible(d_new)
-        if prev is None:                       # tangent predictor from the converged state
+        guess = None if predict is None else predict(d_new, delta, x)
+        if guess is not None:                  # the follower's (near-threshold normal form)
+            pass
+        elif prev is None:                     # tangent predictor from the converged state
             guess = tangent_predictor(model, cons, x)
         else:                                  # secant predictor in the global state
             guess = x + (x - prev[1]) * (d_new - delta) / (delta - prev[0])

@@ -127,6 +127,22 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
     return run.summary
 
 
+def _factorizations_since():
+    """``counted()``: sparse factorizations made since the last call (the first: since now) --
+    a step's Newton iterations, LM shifts that were raised, its stability check, bisection and
+    eigen-solves: the cost unit of a path on one mesh (``steps.csv`` column)."""
+    from .linalg import factorization_count
+
+    last = [factorization_count()]
+
+    def counted():
+        now = factorization_count()
+        n, last[0] = now - last[0], now
+        return n
+
+    return counted
+
+
 def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
     """The pressurized state: computed, or read back from the run folder on resume."""
     from .path import pressurize
@@ -145,11 +161,14 @@ def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
                  done[-1]["step"])
     t0 = time.perf_counter()
 
+    counted = _factorizations_since()
+
     def on_step(record, x):
         run.add_step(dict(stage="pressurize", load=record["load_factor"], delta=0.0,
                           force=0.0, energy=record["energy"],
                           newton_iterations=record["newton_iterations"],
-                          residual=record["residual"], wall_s=record["wall_s"]), state=x)
+                          residual=record["residual"], wall_s=record["wall_s"],
+                          factorizations=counted()), state=x)
 
     result = pressurize(model, constraints, pressure_steps=steps, y0=y0,
                         on_step=on_step, **_newton_options(scene))
@@ -179,10 +198,13 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
     outputs = StepOutputs(scene, run, model, constraints)
     follower = _follower(scene, run, model, constraints, x_p, rows)
 
+    counted = _factorizations_since()
+
     def on_step(record, x):
         record = dict(record, load=1.0)
         if follower is None:
             record.update(outputs.stability(record, x))
+        record["factorizations"] = counted()
         run.add_step(record, state=x)
         if follower is not None and follower.onset is not None \
                 and run.summary.get("onset") != follower.onset:

@@ -73,7 +73,7 @@ from .stability import lowest_eigenpairs, negative_eigenvalue_count
 
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
            "azimuthal_power", "wave_number", "mesh_rotation", "axisymmetry_defect", "imperfection",
-           "switch_branch", "axisymmetric_newton", "BranchFollower", "STABILITY_COLUMNS",
+           "switch_branch", "wrinkle_amplitude", "axisymmetric_newton", "BranchFollower", "STABILITY_COLUMNS",
            "ASYMMETRY_TOL", "NEUTRAL_EIGENVALUE"]
 
 log = logging.getLogger(__name__)
@@ -762,6 +762,54 @@ def imperfection(model, constraints, x, kind="mode", amplitude=1e-2, seed=0, mod
     return dx, record
 
 
+def wrinkle_amplitude(model, constraints, x, mode, problem=None, slaving=2.0):
+    r"""The wrinkle amplitude ``max |δW|`` to inject along ``mode`` just past the onset: the
+    minimizer of the amplitude equation, times ``slaving``; None where it has no minimum.
+
+    Along ``x + a φ`` (``φ`` the critical mode scaled to ``max |δW| = 1``) the energy of a
+    supercritical pitchfork is ``ΔE(a) = α a² + β a⁴`` (no cubic term: rotating a ``cos mθ``
+    pattern by ``π / m`` flips its sign), minimal at ``a* = (-α / 2β)^½``.  ``α = ½ φᵀ K φ`` is
+    exact (the tangent at ``x``); ``β`` is fitted from the energy at ``a = 2 a*`` (twice, starting
+    from ``a = 1e-2``), where the ``a⁶`` terms that spoil a fit at the usual ``1e-2 δ`` are small.
+    The frozen-mode ``β`` is too stiff: the axisymmetric state adjusts to ``O(a²)`` and softens
+    the quartic, so the equilibrium lies further out; ``slaving = 2`` covers a softening of up to
+    4x and starts Newton just above the minimum, where it converges fastest.  Measured on the
+    default scene at ``δ = 2.72607`` (``λ₁ = -1.9e-7``): ``a* = 3.7e-4``, the equilibrium
+    ``max |W - W_axi| = 6.0e-4``; damped Newton took 14 iterations from ``1e-2 δ = 0.027``
+    (the scene's ``amplitude``), 7 from ``a*`` and 4 from ``2 a*``, to the same state (energy
+    drop 1.3938e-9, m = 20).
+
+    Parameters
+    ----------
+    model, constraints
+        The shell and the constraints at this depth.
+    x : ndarray, shape (n_dofs,)
+        The axisymmetric equilibrium just past the onset (one unstable ``cos / sin`` pair).
+    mode : ndarray, shape (n_dofs,)
+        The critical mode (global, e.g. :attr:`Onset.mode`).
+    problem : femshell.model.EquilibriumProblem, optional
+    slaving : float, default 2
+
+    Returns
+    -------
+    float or None
+        ``slaving * a*`` in units of ``W``, or None if ``α >= 0`` or the fitted ``β <= 0``.
+    """
+    problem = problem or EquilibriumProblem(model, constraints)
+    phi, _ = imperfection(model, constraints, x, "mode", 1.0, mode=mode)
+    y, p = constraints.restrict(x), constraints.restrict(constraints.x_D + phi)
+    alpha = 0.5 * p @ (model.reduce_tangent(model.tangent(x), constraints) @ p)
+    if not alpha < 0:
+        return None
+    e0, a = problem.energy(y), 1e-2
+    for _ in range(2):
+        beta = (problem.energy(y + a * p) - e0 - alpha * a * a) / a ** 4
+        if not beta > 0:
+            return None
+        a = 2.0 * np.sqrt(-alpha / (2.0 * beta))
+    return float(slaving * np.sqrt(-alpha / (2.0 * beta)))
+
+
 def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1e-2, k=4,
                   radii=None, **newton_options):
     r"""Leave the axisymmetric branch past ``δ_c``: perturb, then damped Newton to equilibrium.
@@ -934,8 +982,31 @@ class BranchFollower:
         self.onset, self.on_onset = onset, on_onset
         self.newton_options = dict(newton_options or {})
         self._plain_failures = 0
+        self._normal_form = None      # set by the switch at the onset, for the next predictor
 
-    # -- the step's solve --------------------------------------------------------------------
+    # -- the step's predictor and solve ------------------------------------------------------
+
+    def predict(self, delta_new, delta, x):
+        r"""Predictor for the first step after the switch at the onset (else None: the path's
+        own).  Near a supercritical pitchfork the wrinkle amplitude grows as ``(δ - δ_c)^½``:
+
+        ``x(δ) ≈ x_axi(δ) + ((δ - δ_c) / (δ_s - δ_c))^½ (x_s - x_axi(δ_s))``,
+
+        ``x_s`` the wrinkled state at the switch depth ``δ_s``, ``x_axi`` the axisymmetric branch
+        (linear through the switch's axisymmetric state and the last stable step).  The tangent
+        predictor extrapolates that square root linearly -- from ``δ_s - δ_c = 2.4e-4`` (default
+        scene) a step of 0.068 overshoots the amplitude about 8x (143x where the root gives 17x).
+        """
+        form = self._normal_form
+        if form is not None and delta != form["delta_s"]:   # the path has moved on
+            form = self._normal_form = None
+        if form is None or not delta_new > form["delta_c"]:
+            return None
+        ratio = np.sqrt((delta_new - form["delta_c"]) / (form["delta_s"] - form["delta_c"]))
+        x_axi = form["x_axi"] + form["slope"] * (delta_new - form["delta_s"])
+        log.info("follow: normal-form predictor at delta %.6g (wrinkle amplitude x %.3g)",
+                 delta_new, ratio)
+        return x_axi + ratio * (x - form["x_axi"])
 
     def solve(self, cons, guess, **newton_options):
         """``(x, iterations, residual, energy)`` of the step: plain Newton while on the
@@ -1008,13 +1079,17 @@ class BranchFollower:
         problem = EquilibriumProblem(self.model, cons_s)
         e_axi = problem.energy(cons_s.restrict(onset.state))
         options = self._slide_options()
+        amplitudes = [self.amplitude * d_s, 3.0 * self.amplitude * d_s]
+        if self.imperfection == "mode":
+            a_w = wrinkle_amplitude(self.model, cons_s, onset.state, onset.mode, problem)
+            if a_w is not None and a_w < amplitudes[0]:
+                amplitudes.insert(0, a_w)
         # so close to the onset the wrinkled branch is very soft, and from a small perturbation
         # damped Newton may stall at round-off (measured: line search failed at residual 1e-7,
         # tau = 60 cap); a larger one starts further down the slope
-        for factor in (1.0, 3.0):
+        for amplitude in amplitudes:
             dx, imp = imperfection(self.model, cons_s, onset.state, self.imperfection,
-                                   factor * self.amplitude * d_s,
-                                   seed=_kick_seed(self.seed, d_s, 0),
+                                   amplitude, seed=_kick_seed(self.seed, d_s, 0),
                                    mode=onset.mode if self.imperfection == "mode" else None,
                                    radii=self.radii)
             try:
@@ -1033,6 +1108,10 @@ class BranchFollower:
                  result.iterations, e_axi - result.energy, rec["negative_eigenvalues"],
                  rec["asymmetry"])
         x_kept, out = self._escape(cons_s, d_s, x_w, rec)
+        if x_kept is x_w and onset.delta_c < d_s and self.stable[0] < d_s:
+            self._normal_form = dict(delta_c=onset.delta_c, delta_s=d_s, x_axi=onset.state,
+                                     slope=(onset.state - self.stable[1])
+                                     / (d_s - self.stable[0]))
         out["energy_drop"] = float(e_axi - out["energy"])
         out["extra_iterations"] += result.iterations
         out.update(perturbed=True, imperfection=imp["kind"],

@@ -256,3 +256,67 @@ def test_a_single_round_off_negative_eigenvalue_of_a_wrinkled_state_is_neutral(
     # two negative (a cos / sin pair), or an axisymmetric state: never neutral
     assert not follower._neutral(Cons(), None, dict(negative_eigenvalues=2, asymmetry=1e-2))
     assert not follower._neutral(Cons(), None, dict(negative_eigenvalues=1, asymmetry=1e-12))
+
+
+def test_wrinkle_amplitude_is_the_amplitude_equations_minimizer(monkeypatch):
+    # dE(a) = alpha a^2 + beta a^4 (+ gamma a^6) along the mode: the injected amplitude is
+    # slaving * (-alpha / 2 beta)^(1/2), exact for gamma = 0 (hand-computed: alpha = -2e-3,
+    # beta = 50 -> a* = 4.4721e-3), within the a^6 term's share at the fitting amplitude 2 a*.
+    import scipy.sparse as sp
+
+    import femshell.wrinkling as wr
+
+    def case(alpha, beta, gamma=0.0):
+        class Problem:
+            def energy(self, y):
+                a = y[0]
+                return 7.0 + alpha * a ** 2 + beta * a ** 4 + gamma * a ** 6 + y[1:] @ y[1:]
+
+        class Model:
+            def tangent(self, x):
+                return sp.diags([2 * alpha, 2.0, 2.0]).tocsr()
+
+            def reduce_tangent(self, K, cons):
+                return K
+
+        class Cons:
+            x_D = np.zeros(3)
+
+            def restrict(self, x):
+                return np.asarray(x, dtype=float)
+
+        monkeypatch.setattr(wr, "imperfection",
+                            lambda *a, **k: (np.array([1.0, 0.0, 0.0]), {}))
+        return wr.wrinkle_amplitude(Model(), Cons(), np.zeros(3), None, Problem())
+
+    a_star = np.sqrt(2e-3 / (2 * 50.0))
+    assert a_star == pytest.approx(4.4721e-3, rel=1e-4)
+    assert case(-2e-3, 50.0) == pytest.approx(2 * a_star, rel=1e-9)
+    # a sixth-order term worth 10 % of the quartic at 2 a*: the fit absorbs it there
+    gamma = 0.1 * 50.0 / (2 * a_star) ** 2
+    assert case(-2e-3, 50.0, gamma) == pytest.approx(2 * a_star / np.sqrt(1.1), rel=0.02)
+    assert case(+2e-3, 50.0) is None                    # stable: no pitchfork to ride
+    assert case(-2e-3, -50.0) is None                   # subcritical: no minimum
+
+
+def test_normal_form_predictor_is_exact_on_a_square_root_branch():
+    # x(delta) = x0 + delta v + (delta - delta_c)^(1/2) phi: the predictor from the switch state
+    # reproduces it at any later depth (the tangent predictor would extrapolate the root linearly)
+    import femshell.wrinkling as wr
+
+    rng = np.random.default_rng(3)
+    x0, v, phi = rng.standard_normal((3, 5))
+    delta_c, delta_s, delta_0 = 2.7258, 2.72607, 2.0
+
+    def branch(d):
+        return x0 + d * v + np.sqrt(max(d - delta_c, 0.0)) * phi
+
+    follower = wr.BranchFollower.__new__(wr.BranchFollower)
+    x_axi_s = x0 + delta_s * v
+    follower._normal_form = dict(delta_c=delta_c, delta_s=delta_s, x_axi=x_axi_s,
+                                 slope=(x_axi_s - (x0 + delta_0 * v)) / (delta_s - delta_0))
+    for d in (2.7946, 3.0):
+        assert np.allclose(follower.predict(d, delta_s, branch(delta_s)), branch(d), rtol=1e-12)
+    assert follower.predict(2.0, delta_s, branch(delta_s)) is None      # not past delta_c
+    assert follower.predict(2.9, 2.7946, branch(2.7946)) is None         # the path moved on
+    assert follower._normal_form is None
