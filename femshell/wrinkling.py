@@ -1196,8 +1196,12 @@ class BranchFollower:
         if rec["negative_eigenvalues"] != 1 or rec["asymmetry"] <= ASYMMETRY_TOL:
             return False
         K = self.model.reduce_tangent(self.model.tangent(x), cons)
-        vals, vecs = lowest_eigenpairs(K, k=2)   # (a shift nearer 0 than -1e-6 trips
-        # PARDISO's pivot perturbation, 1e-8: the shifted near-zero pivot ~ |shift|)
+        try:
+            vals, vecs = lowest_eigenpairs(K, k=2)   # (a shift nearer 0 than -1e-6 trips
+            # PARDISO's pivot perturbation, 1e-8: the shifted near-zero pivot ~ |shift|)
+        except (np.linalg.LinAlgError, ArithmeticError, RuntimeError) as err:
+            log.warning("follow: no eigenvalue for the neutral-mode check (%s); kicking", err)
+            return False
         m = wave_number(self.model, cons.Z @ vecs[:, 0], self.radii)
         rec.update(lowest_eigenvalue=float(vals[0]), lowest_wave_number=int(m))
         neutral = abs(vals[0]) <= NEUTRAL_EIGENVALUE
