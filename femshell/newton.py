@@ -11,11 +11,21 @@ each iteration
    inertia; without it PARDISO perturbs pivots of the Argyris tangent at tau = 1e4);
 2. backtracks (Armijo) on the energy along the step, and where the energy is flat to round-off
    (near convergence its changes are ``O(‖R‖²)``) accepts on a decrease of the residual norm;
-3. lowers the shift after each accepted step (``μ ← μ / 10``, to 0 below ``mu_min``); the next
-   iteration starts from that shift -- unless this iteration had to raise it (the tangent was
-   indefinite at the lower shift), then the next one starts at the same shift: trying the lower
-   one again costs a factorization that is rejected (measured on a wrinkled step of the default
-   scene: five iterations in a row at ``μ = 1e-2``, each paying for a rejected ``1e-3``).
+3. lowers the shift after each accepted step (``shift_rule="decade"``: ``μ ← μ / 10``, to 0
+   below ``mu_min``); the next iteration starts from that shift -- unless this iteration had to
+   raise it (the tangent was indefinite at the lower shift), then the next one starts at the same
+   shift: trying the lower one again costs a factorization that is rejected (measured on a
+   wrinkled step of the default scene: five iterations in a row at ``μ = 1e-2``, each paying for
+   a rejected ``1e-3``).  ``shift_rule="ser"`` instead follows the residual, switched evolution
+   relaxation: ``μ ← μ ‖R_new‖ / ‖R_old‖`` (at most tenfold up, to 0 below ``mu_min``) -- the
+   shift of pseudo-transient continuation ``(D / Δt + K) p = -R`` with ``μ ~ 1 / Δt``, whose
+   time step grows as ``Δt_{k+1} = Δt_k ‖R_k‖ / ‖R_{k+1}‖`` (Mulder & van Leer, "Experiments
+   with implicit upwind methods for the Euler equations", J. Comput. Phys. 59, 1985; Kelley &
+   Keyes, "Convergence analysis of pseudo-transient continuation", SIAM J. Numer. Anal. 35,
+   1998): the shift falls as fast as the residual, and stays up while the residual does not --
+   which on a wrinkled state, whose residual plateaus while the pattern drifts along its soft
+   modes, keeps the steps short (measured in ``validation/reports/ser_study``: more
+   factorizations than the decade rule from noise-seeded starts; so not the default).
 
 Convergence
 -----------
@@ -47,10 +57,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .linalg import shared_solver
+from .linalg import equilibrated, shared_solver
 
 __all__ = ["NewtonFailure", "NewtonResult", "newton"]
 
@@ -92,27 +101,21 @@ class NewtonFailure(RuntimeError):
         self.history = history
 
 
-def _equilibrated(K):
-    """``S K S`` with ``S = diag(|K_ii|)^{-1/2}`` and ``S`` (shape (m,)): a congruence, so the
-    inertia is unchanged, and the very different scales of displacement, deflection and
-    derivative dofs (Argyris Hessian dofs at tau >> 1) no longer spoil the pivoting."""
-    d = np.abs(K.diagonal())
-    d[d == 0.0] = 1.0
-    s = 1.0 / np.sqrt(d)
-    S = sp.diags(s)
-    return (S @ K @ S).tocsr(), s
-
-
 def _shifted_step(solver, K, g, mu, mu0, mu_max):
     """Solve ``(K + μ D) p = -g``, ``D = diag |K|``, with ``μ`` raised until positive definite.
 
     Factorizes the equilibrated ``S (K + μ D) S = S K S + μ I``.  Returns ``p, μ`` and the
     ``(factor, S)`` used, for reuse (:func:`_reused_step`)."""
-    A, s = _equilibrated(K)
-    identity = sp.identity(A.shape[0], format="csr")
+    A, s = equilibrated(K)
+    diagonal = A.diagonal()
+
+    def shifted(mu):            # S K S + mu I on the same pattern (so the analysis is reused)
+        B = A.copy()
+        B.setdiag(diagonal + mu)
+        return B
     while True:
         try:
-            factor = solver.factorize(A + mu * identity if mu > 0 else A)
+            factor = solver.factorize(shifted(mu) if mu > 0 else A)
         except np.linalg.LinAlgError:          # singular: shift further
             ok = False
         else:
@@ -151,7 +154,7 @@ def _reused_step(K, g, cache, rtol=1e-6, max_krylov=3):
 
 def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50,
            mu0=1e-4, mu_min=1e-8, mu_max=1e8, armijo=1e-4, min_alpha=2.0 ** -20,
-           reuse=None, reuse_cache=None):
+           reuse=None, reuse_cache=None, shift_rule=None):
     r"""Minimize ``problem.energy`` from ``y0`` by damped, regularized Newton.
 
     Parameters
@@ -184,6 +187,15 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     reuse_cache : dict, optional
         A dict shared across calls (e.g. the steps of a path): the factorization is kept in
         it under ``"factor"`` so that the next solve can start from it.
+    shift_rule : {"decade", "ser"}, optional
+        How the shift ``μ`` (dimensionless: relative to ``diag |K|``) is lowered after an
+        iteration that did not have to raise it.  ``"decade"``: ``μ ← μ / 10``.  ``"ser"``
+        (switched evolution relaxation, Mulder & van Leer 1985; Kelley & Keyes 1998):
+        ``μ ← μ min(10, ‖R_new‖ / ‖R_old‖)``, the residual ratio of the iteration.  Either way
+        ``μ < mu_min`` becomes 0, and an indefinite tangent raises ``μ`` tenfold (from
+        ``mu0`` when ``μ = 0``) until positive definite; an iteration that raised it passes it
+        on unchanged.  Default: the ``FEMSHELL_SHIFT_RULE`` environment variable, else
+        ``"decade"``.
 
     Returns
     -------
@@ -196,6 +208,10 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     """
     if max_iter < 0:
         raise ValueError(f"max_iter={max_iter} must be >= 0")
+    if shift_rule is None:
+        shift_rule = os.environ.get("FEMSHELL_SHIFT_RULE", "decade")
+    if shift_rule not in ("decade", "ser"):
+        raise ValueError(f"shift_rule={shift_rule!r} is not 'decade' or 'ser'")
     y = np.array(y0, dtype=float)
     g = problem.gradient(y)
     energy = problem.energy(y)
@@ -274,11 +290,12 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         decrement = -0.5 * slope    # the quadratic model's E(y) - E(y*): unshifted, the gap
         decrease = energy - e_try
         y, g, energy = y_try, g_try, e_try
-        res = np.linalg.norm(g) / ref
+        res, res_old = np.linalg.norm(g) / ref, res
         record(k, alpha)
         shift_used = mu
         if not raised:
-            mu = mu / 10.0 if mu / 10.0 >= mu_min else 0.0
+            mu = mu / 10.0 if shift_rule == "decade" else mu * min(10.0, res / res_old)
+            mu = mu if mu >= mu_min else 0.0
         if shift_used == 0.0 and alpha == 1.0 and step <= stol and res <= rtol_stagnation:
             break
         round_off = flat_tol * max(1.0, abs(energy))

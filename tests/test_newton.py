@@ -85,6 +85,41 @@ def test_newton_rejects_bad_options(cap_problem):
     problem, y0 = cap_problem
     with pytest.raises(ValueError, match="max_iter=-1"):
         newton(problem, y0, max_iter=-1)
+    with pytest.raises(ValueError, match="shift_rule='tenfold'"):
+        newton(problem, y0, shift_rule="tenfold")
+
+
+def test_newton_ser_shift_follows_the_residual(monkeypatch):
+    """The SER rule (``shift_rule="ser"``): from the double well's indefinite start both rules
+    reach the same minimum, and after the first iteration's raise (to 10, S K S ≈ -I) every
+    shift is the previous one times the residual ratio ``r_k / r_{k-1}`` (to 0 below
+    ``mu_min``) -- while the residual climbs out of the well the shift climbs with it (66
+    iterations against the decade rule's 19, measured)."""
+    problem, y0 = DoubleWell(), np.full(20, 0.1)
+    decade = newton(problem, y0, rtol=1e-10)
+    ser = newton(problem, y0, rtol=1e-10, max_iter=100, shift_rule="ser")
+    for result in (decade, ser):
+        assert np.linalg.norm(problem.gradient(result.state)) <= 1e-10
+        assert np.linalg.eigvalsh(problem.hessian(result.state).toarray()).min() > 0
+    np.testing.assert_allclose(ser.state, decade.state, atol=1e-9)
+    assert ser.energy == pytest.approx(decade.energy, abs=1e-15)
+
+    def shifts_and_prediction(result):
+        s = np.array([h["shift"] for h in result.history])
+        r = np.array([h["residual"] for h in result.history])
+        predicted = s[2:-1] * np.minimum(10.0, r[2:-1] / r[1:-2])
+        return s, np.where(predicted >= 1e-8, predicted, 0.0)
+
+    s, predicted = shifts_and_prediction(ser)
+    assert s[1] == 10.0 and s[2] == 10.0           # raised from mu0 = 1e-4, kept once
+    np.testing.assert_allclose(s[3:], predicted, rtol=1e-12, atol=0.0)
+    assert s[3:].max() > 30.0 and s[-1] < 1e-7      # up with the residual, then down to ~0
+    s, predicted = shifts_and_prediction(decade)   # the default does not follow the residual
+    assert not np.allclose(s[3:], predicted, rtol=1e-3)
+    # the environment variable switches a whole run
+    monkeypatch.setenv("FEMSHELL_SHIFT_RULE", "ser")
+    from_env = newton(problem, y0, rtol=1e-10, max_iter=100)
+    assert [h["shift"] for h in from_env.history] == [h["shift"] for h in ser.history]
 
 
 class FlatOvershoot:
