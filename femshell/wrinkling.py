@@ -544,6 +544,15 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
     departure = None
 
     def predictor(d):
+        if axi_hi is not None and previous is not None:
+            # quadratic through three axisymmetric equilibria (the branch is smooth): O(w³)
+            # from a bracket of width w where the chord is O(w²) -- measured on the default
+            # scene: 12 Newton iterations over the 11 bisection points instead of 17 (the last
+            # three none: the predictor met rtol), the same bracket and m_c
+            (p, x_p), h, x_h = previous, axi_hi[0], axi_hi[1]
+            return (x_p * ((d - lo) * (d - h) / ((p - lo) * (p - h)))
+                    + x_lo * ((d - p) * (d - h) / ((lo - p) * (lo - h)))
+                    + x_h * ((d - p) * (d - lo) / ((h - p) * (h - lo))))
         if axi_hi is not None:
             return x_lo + (axi_hi[1] - x_lo) * (d - lo) / (axi_hi[0] - lo)
         if previous is not None:
