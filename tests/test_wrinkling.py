@@ -169,7 +169,9 @@ def test_small_cap_onset_and_branch_switch():
         assert abs(info["wave_number"] - onset.m_c) <= 1
         assert info["minimum"] == (info["negative_eigenvalues"] == 0)
     assert results[0]["minimum"] and results[1]["minimum"]
-    assert results[1]["energy"] == pytest.approx(results[0]["energy"], abs=1e-12)
+    # the same minimum from both starts, to 1e-12 of |E| (Newton stops on energy round-off,
+    # 1e3 eps |E| = 2e-12: session 5 measured the two 3.7e-12 apart, 4e-13 of |E|)
+    assert results[1]["energy"] == pytest.approx(results[0]["energy"], rel=1e-12)
 
 
 # Onset within 1 % of the 1D NT analysis on the recipe's near-threshold band (fast)
