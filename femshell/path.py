@@ -253,12 +253,11 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         if target - d_new < 0.5 * step:       # do not leave a sliver before the target
             d_new = target
         cons = admissible(d_new)
+        # the follower's predictor (near-threshold normal form), else the path's own
         guess = None if predict is None else predict(d_new, delta, x)
-        if guess is not None:                  # the follower's (near-threshold normal form)
-            pass
-        elif prev is None:                     # tangent predictor from the converged state
+        if guess is None and prev is None:     # tangent predictor from the converged state
             guess = tangent_predictor(model, cons, x)
-        else:                                  # secant predictor in the global state
+        elif guess is None:                    # secant predictor in the global state
             guess = x + (x - prev[1]) * (d_new - delta) / (delta - prev[0])
         t0 = time.perf_counter()
         try:

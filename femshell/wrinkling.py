@@ -73,8 +73,8 @@ from .stability import lowest_eigenpairs, negative_eigenvalue_count
 
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
            "azimuthal_power", "wave_number", "mesh_rotation", "axisymmetry_defect", "imperfection",
-           "switch_branch", "wrinkle_amplitude", "axisymmetric_newton", "BranchFollower", "STABILITY_COLUMNS",
-           "ASYMMETRY_TOL", "NEUTRAL_EIGENVALUE"]
+           "switch_branch", "wrinkle_amplitude", "axisymmetric_newton", "BranchFollower",
+           "STABILITY_COLUMNS", "ASYMMETRY_TOL", "NEUTRAL_EIGENVALUE"]
 
 log = logging.getLogger(__name__)
 
