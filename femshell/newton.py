@@ -113,11 +113,14 @@ def _shifted_step(solver, K, g, mu, mu0, mu_max):
         B = A.copy()
         B.setdiag(diagonal + mu)
         return B
+    factor = None
     while True:
+        if factor is not None:   # a rejected shift's factor: let its PARDISO slot go first
+            factor.free()        # (else 3 alive with the caller's last: a new analysis)
         try:
             factor = solver.factorize(shifted(mu) if mu > 0 else A)
         except np.linalg.LinAlgError:          # singular: shift further
-            ok = False
+            factor, ok = None, False
         else:
             p = -s * factor.solve(s * g)
             inertia = factor.inertia
@@ -150,6 +153,25 @@ def _reused_step(K, g, cache, rtol=1e-6, max_krylov=3):
     if np.linalg.norm(K @ p + g) > 10.0 * rtol * np.linalg.norm(g):
         return None
     return p
+
+
+def _without_neutral_mode(K, cache, p):
+    """``p`` without its component along a nearly neutral mode of ``K``
+    (:func:`femshell.stability.without_neutral_mode`), or None; ``cache = (factor of S K S, s)``
+    is the step's own factorization."""
+    from .stability import without_neutral_mode
+
+    factor, s = cache
+
+    class _Solve:             # K⁻¹ through the equilibrated factor: K⁻¹ = S (S K S)⁻¹ S
+        @staticmethod
+        def solve(b):
+            return s * factor.solve(s * b)
+
+    q, rho = without_neutral_mode(K, _Solve, p)
+    if q is not None:
+        log.debug("newton: step without a nearly neutral mode (eigenvalue %.2e)", rho)
+    return q
 
 
 def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50,
@@ -237,6 +259,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                  k, res, energy, alpha, mu)
 
     record(0, 0.0)
+    factor = None
     for k in range(1, max_iter + 1):
         if res <= rtol:
             break
@@ -257,8 +280,18 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                 cache.update(n=y.size, factor=factor if mu == 0.0 else None)
         step = np.abs(p).max() / (1.0 + np.abs(y).max())
         slope = g @ p
-        alpha = 1.0
+        alpha, projected = 1.0, False
         while True:
+            if alpha == 0.5 and mu == 0.0 and factor is not None and not projected:
+                # the full unshifted step was rejected: a nearly neutral mode (a wrinkle
+                # pattern's rotation against the mesh) may carry it far past where the energy
+                # is quadratic along that mode.  Take the step without it, once.
+                projected = True
+                q = _without_neutral_mode(K, factor, p)
+                if q is not None:
+                    p, alpha = q, 1.0
+                    step = np.abs(p).max() / (1.0 + np.abs(y).max())
+                    slope = g @ p
             y_try = y + alpha * p
             e_try = problem.energy(y_try)
             flat = abs(e_try - energy) <= flat_tol * max(1.0, abs(energy))
@@ -284,6 +317,10 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                     break              # no descent left above round-off: energy stagnation
                 raise NewtonFailure(f"newton: line search failed at iteration {k} (residual "
                                     f"{res:.3e}); try a smaller load step", y, history)
+        # the factor is not kept into the next iteration: with the rejected tries of a raised
+        # shift, three factors alive at once overflow the analysis' two slots, and each overflow
+        # is a new symbolic analysis (measured: one per Newton iteration sliding off a saddle)
+        factor = None
         if alpha < min_alpha:
             stagnated = True
             break

@@ -159,7 +159,7 @@ def indenter_dofs(model, kind="point", punch_radius=None):
     return dofs, s
 
 
-def tangent_predictor(model, constraints, x):
+def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
     r"""Linear response of the equilibrium ``x`` to new prescribed values.
 
     With ``R(x) = 0``, the admissible state ``x_g = x_D + Z y(x)`` (new prescribed values, old free
@@ -167,20 +167,44 @@ def tangent_predictor(model, constraints, x):
     ``x_g + Z dy`` with ``(Zᵀ K Z) dy = -Zᵀ K (x_g - x)`` (the Euler step of the path).  Starting the
     first indentation step from the pressurized state this way avoids a spike at the indenter
     that the damped Newton would have to smooth out over many short steps.
+
+    Parameters
+    ----------
+    model, constraints
+        ``constraints`` prescribe the new values (its ``Z`` that of ``x``'s constraints).
+    x : ndarray, shape (n_dofs,)
+        The converged state.
+    tangent : tuple ``(K_y, factor)``, optional
+        The reduced tangent at ``x`` and a factorization of it, already made (a stability
+        check's): then the predictor costs one solve.
+    neutral : bool, default False
+        Remove from ``dy`` its component along a nearly neutral mode of ``K_y``
+        (:func:`femshell.stability.without_neutral_mode`: a wrinkle pattern's rotation).
+        Measured on the default scene's wrinkled steps 4 -> 4.51 -> 5: from this predictor 7
+        Newton iterations each, from the secant 10 and 16.
     """
     from .linalg import factorize
 
     K = model.tangent(x)
     x_g = constraints.expand(constraints.restrict(x))
     rhs = -constraints.reduce_vector(K @ (x_g - x))
-    K_y = model.reduce_tangent(K, constraints)
-    try:
-        factor = factorize(K_y)
-    except np.linalg.LinAlgError:
-        # a wrinkled state's tangent is (nearly) singular: rotating the pattern costs no energy.
-        # A small Levenberg-Marquardt shift (1e-8 diag K) pins that zero mode.
-        factor = factorize((K_y + 1e-8 * sp.diags(np.abs(K_y.diagonal()))).tocsr())
-    return x_g + constraints.Z @ factor.solve(rhs)
+    if tangent is not None:
+        K_y, factor = tangent
+    else:
+        K_y = model.reduce_tangent(K, constraints)
+        try:
+            factor = factorize(K_y)
+        except np.linalg.LinAlgError:
+            # a wrinkled state's tangent is (nearly) singular: rotating the pattern costs no
+            # energy.  A small Levenberg-Marquardt shift (1e-8 diag K) pins that zero mode.
+            factor = factorize((K_y + 1e-8 * sp.diags(np.abs(K_y.diagonal()))).tocsr())
+    dy = factor.solve(rhs)
+    if neutral:
+        from .stability import without_neutral_mode
+
+        q, _ = without_neutral_mode(K_y, factor, dy)
+        dy = dy if q is None else q
+    return x_g + constraints.Z @ dy
 
 
 def indent(model, constraints, pressurized_state, depths, kind="point", punch_radius=None,
@@ -219,7 +243,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         saddle -- and the columns it adds to the record (its ``energy`` and
         ``extra_iterations`` update the step's).  After a perturbed step the next predictor is
         the tangent one (a secant through a branch switch would extrapolate the jump), unless
-        its optional ``predict(delta_new, delta, x)`` returns a predictor (None: the default).
+        its optional ``predict(delta_new, delta, x, cons)`` returns a predictor (None: the
+        path's own).
 
     Returns
     -------
@@ -254,7 +279,7 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
             d_new = target
         cons = admissible(d_new)
         # the follower's predictor (near-threshold normal form), else the path's own
-        guess = None if predict is None else predict(d_new, delta, x)
+        guess = None if predict is None else predict(d_new, delta, x, cons)
         if guess is None and prev is None:     # tangent predictor from the converged state
             guess = tangent_predictor(model, cons, x)
         elif guess is None:                    # secant predictor in the global state

@@ -25,7 +25,8 @@ import scipy.sparse.linalg as spla
 from .linalg import factorize
 
 __all__ = ["StabilityReport", "negative_eigenvalue_count", "lowest_eigenpairs",
-           "azimuthal_spectrum", "dominant_wave_number", "check_stability"]
+           "nearest_eigenpair", "without_neutral_mode", "azimuthal_spectrum", "dominant_wave_number",
+           "check_stability"]
 
 
 @dataclass
@@ -95,7 +96,9 @@ def lowest_eigenpairs(K, k: int = 4, shift: float | None = None, tol: float = 1e
     d[d == 0] = 1.0
     D = sp.diags(d).tocsr()
     sigma = -1e-6 if shift is None else float(shift)
-    factor = factorize((K - sigma * D).tocsr())
+    shifted = K.copy()            # K - σD on K's own pattern: the tangent's cached PARDISO
+    shifted.setdiag(K.diagonal() - sigma * d)   # analysis and gather map fit it (K - σD as a
+    factor = factorize(shifted)   # sparse sum drops entries: a new pattern, a new gather map)
     op = spla.LinearOperator((m, m), matvec=factor.solve, dtype=float)
     rng = np.random.default_rng(0)  # a fixed start vector: reproducible modes
     # a Lanczos basis of 3k + 6 (scipy's default is 2k + 1, at least 20): the modes near zero
@@ -106,6 +109,99 @@ def lowest_eigenpairs(K, k: int = 4, shift: float | None = None, tol: float = 1e
                             ncv=ncv, v0=rng.standard_normal(m))
     order = np.argsort(vals)
     return vals[order], vecs[:, order]
+
+
+def nearest_eigenpair(K, factor, iterations: int = 6, rtol: float = 1e-2, seed: int = 0):
+    r"""The eigenpair of ``K φ = λ D φ`` (``D = diag |K_ii|``) nearest zero, by inverse iteration
+    with a factorization of ``K`` itself, and a bound on its error.
+
+    ``v ← K⁻¹ D v`` (normalized, ``vᵀ D v = 1``) converges to the mode of smallest ``|λ|`` at the
+    rate ``|λ₁ / λ₂|`` per solve; ``ρ = vᵀ K v`` is its Rayleigh quotient and
+    ``β = ‖K v - ρ D v‖_{D⁻¹}`` bounds the distance from ``ρ`` to an eigenvalue: some
+    eigenvalue lies in ``[ρ - β, ρ + β]`` (the residual bound for the symmetric matrix
+    ``D^{-1/2} K D^{-1/2}``; Parlett, *The Symmetric Eigenvalue Problem*, thm. 4.5.1).  The
+    bound holds whatever the accuracy of the solves, since it is computed with ``K``.  Where the
+    factorization is already there (the inertia of a stability check), this costs a few solves
+    instead of a shift-invert Lanczos with a factorization of its own (measured on the default
+    scene's wrinkled state at δ = 3: ``ρ = -1.4017e-13``, ``β = 3.4e-16`` after 2 solves,
+    0.6 s; ``eigsh`` gave the same ``-1.4017e-13`` in 12.9 s, load 3 on 2 cores).
+
+    Parameters
+    ----------
+    K : sparse matrix, shape (m, m)
+        Symmetric reduced tangent.
+    factor : Factor
+        A factorization of ``K`` (:func:`femshell.linalg.factorize`).
+    iterations : int, default 6
+        At most this many solves.
+    rtol : float, default 1e-2
+        Stop once ``β <= rtol |ρ|``.
+    seed : int, default 0
+        Start vector (reproducible).
+
+    Returns
+    -------
+    rho : float
+        Rayleigh quotient (the eigenvalue estimate).
+    vector : ndarray, shape (m,)
+        The mode, ``vᵀ D v = 1``.
+    bound : float
+        ``β``: an eigenvalue lies within ``β`` of ``rho``.
+    """
+    K = sp.csr_matrix(K)
+    d = np.abs(K.diagonal())
+    d[d == 0] = 1.0
+    v = np.random.default_rng(seed).standard_normal(K.shape[0])
+    v /= np.sqrt(v @ (d * v))
+    rho, bound = np.nan, np.inf
+    for _ in range(int(iterations)):
+        w = factor.solve(d * v)
+        if not np.all(np.isfinite(w)):
+            return np.nan, v, np.inf
+        v = w / np.sqrt(w @ (d * w))
+        Kv = K @ v
+        rho = float(v @ Kv)
+        r = Kv - rho * d * v
+        bound = float(np.sqrt(r @ (r / d)))
+        if bound <= rtol * abs(rho):
+            break
+    return rho, v, bound
+
+
+NEUTRAL_MODE = 1e-8
+"""Eigenvalue (Jacobi metric, i.e. relative to ``diag |K|``) up to which a mode counts as nearly
+neutral in :func:`without_neutral_mode`: measured on the default scene's wrinkled states, the
+pattern's rotation against the mesh at 1e-13 (equilibria) to 4e-10 (Newton iterates), the
+softest wrinkle modes at ~5e-7."""
+
+
+def without_neutral_mode(K, factor, p, threshold: float = NEUTRAL_MODE):
+    r"""``(q, λ)``: the vector ``p`` without its component along the mode of ``K`` nearest
+    zero, when that mode is nearly neutral (``|λ| + β <= threshold``); else ``(None, λ)``.
+
+    The mode ``v`` comes from :func:`nearest_eigenpair` with ``factor`` (a factorization of
+    ``K``: a few solves); ``q = p - (vᵀ D p) v``, the ``D``-orthogonal projection.  Why: a
+    wrinkle pattern can rotate against the mesh at almost no cost, so a Newton step or a tangent
+    predictor ``K⁻¹ r`` carries a large rotation (the residual's tiny rotational part over a
+    tinier eigenvalue) far past where the energy is quadratic along it.  Measured on the default
+    scene at δ = 5 (Newton iterate at residual 5.6e-8): the full step's rotation component 0.47,
+    ``|p|∞ = 1.7e-2``, and the line search crawled at 1/128 for three iterations; without it
+    ``|p|∞ = 1.2e-5``, and one full step reached residual 4.6e-11.
+
+    Parameters
+    ----------
+    K : sparse matrix, shape (m, m)
+    factor : object with ``solve(b)``
+        Solves with ``K``.
+    p : ndarray, shape (m,)
+    threshold : float, default :data:`NEUTRAL_MODE`
+    """
+    rho, v, bound = nearest_eigenpair(K, factor, iterations=4, rtol=1e-2)
+    if not (np.isfinite(rho) and abs(rho) + bound <= threshold):
+        return None, rho
+    d = np.abs(sp.csr_matrix(K).diagonal())
+    d[d == 0] = 1.0
+    return p - (v @ (d * p)) * v, rho
 
 
 def azimuthal_spectrum(points, values, radii, n_theta: int = 1024) -> np.ndarray:

@@ -69,7 +69,8 @@ import numpy as np
 from .model import EquilibriumProblem
 from .newton import NewtonFailure, newton
 from .path import indent, indenter_dofs
-from .stability import lowest_eigenpairs, negative_eigenvalue_count
+from .linalg import factorize
+from .stability import lowest_eigenpairs, nearest_eigenpair
 
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
            "azimuthal_power", "wave_number", "mesh_rotation", "axisymmetry_defect", "imperfection",
@@ -217,15 +218,22 @@ def _indenter_constraints(model, constraints, x_p, kind, punch_radius):
     return lambda delta: constraints.with_prescribed(dofs, base - delta * shift)
 
 
-def _stability(model, cons, x, k, radii, eigen=True):
-    """Stability record of the equilibrium ``x`` under ``cons``, and ``(vals, modes)``."""
+def _stability(model, cons, x, k, radii, eigen=True, keep=None):
+    """Stability record of the equilibrium ``x`` under ``cons``, and ``(vals, modes)``.
+
+    ``keep``: a dict that receives the reduced tangent ``"K"`` and its ``"factor"`` (the one
+    that gave the inertia), for a later :func:`femshell.stability.nearest_eigenpair`."""
     t0 = time.perf_counter()
     K = model.reduce_tangent(model.tangent(x), cons)
     try:
-        negative = negative_eigenvalue_count(K)
+        factor = factorize(K)
+        negative = None if factor.inertia is None else int(factor.inertia[1])
         singular = False
     except np.linalg.LinAlgError:        # a zero eigenvalue: at (or on) a bifurcation
-        negative, singular = None, True
+        factor, negative, singular = None, None, True
+    if keep is not None and factor is not None:
+        keep.update(K=K, factor=factor)
+    del factor                           # (else its PARDISO slot stays taken)
     vals, modes, m = np.array([np.nan]), None, -1
     if eigen or negative is None:
         vals, vecs = lowest_eigenpairs(K, k=k)   # shifted by -1e-6: K - σD is regular
@@ -992,30 +1000,48 @@ class BranchFollower:
         self.newton_options = dict(newton_options or {})
         self._plain_failures = 0
         self._normal_form = None      # set by the switch at the onset, for the next predictor
+        self._tangent = {}            # the last check's factorization (see _neutral)
 
     # -- the step's predictor and solve ------------------------------------------------------
 
-    def predict(self, delta_new, delta, x):
-        r"""Predictor for the first step after the switch at the onset (else None: the path's
-        own).  Near a supercritical pitchfork the wrinkle amplitude grows as ``(δ - δ_c)^½``:
+    def predict(self, delta_new, delta, x, cons=None):
+        r"""Predictor of the path's next step to ``delta_new`` from the state ``x`` at ``delta``
+        (None: the path's own, the secant).
 
-        ``x(δ) ≈ x_axi(δ) + ((δ - δ_c) / (δ_s - δ_c))^½ (x_s - x_axi(δ_s))``,
+        - First step after the switch at the onset: near a supercritical pitchfork the wrinkle
+          amplitude grows as ``(δ - δ_c)^½``:
 
-        ``x_s`` the wrinkled state at the switch depth ``δ_s``, ``x_axi`` the axisymmetric branch
-        (linear through the switch's axisymmetric state and the last stable step).  The tangent
-        predictor extrapolates that square root linearly -- from ``δ_s - δ_c = 2.4e-4`` (default
-        scene) a step of 0.068 overshoots the amplitude about 8x (143x where the root gives 17x).
+          ``x(δ) ≈ x_axi(δ) + ((δ - δ_c) / (δ_s - δ_c))^½ (x_s - x_axi(δ_s))``,
+
+          ``x_s`` the wrinkled state at the switch depth ``δ_s``, ``x_axi`` the axisymmetric
+          branch (linear through the switch's axisymmetric state and the last stable step).
+          The tangent predictor extrapolates that square root linearly -- from ``δ_s - δ_c =
+          2.4e-4`` (default scene) a step of 0.068 overshoots the amplitude about 8x (143x
+          where the root gives 17x).
+        - Otherwise: the tangent predictor (:func:`femshell.path.tangent_predictor`) with the
+          factorization of the stability check just made at ``x`` -- one solve -- and, on the
+          wrinkled branch, without the pattern's rotation mode.  The secant through the last
+          two states lags where the pattern reorganizes: measured on the default scene's
+          steps 4 -> 4.51 -> 5, 10 and 16 damped Newton iterations (LM shifts up to 1e-2) from
+          the secant, 7 and 7 from the tangent; on the axisymmetric branch 1 -> 2: 5 plain
+          Newton iterations from the secant, 4 from the tangent (0.5 -> 1: 4 and 4).
         """
+        kept, self._tangent = self._tangent, {}
         form = self._normal_form
         if form is not None and delta != form["delta_s"]:   # the path has moved on
             form = self._normal_form = None
-        if form is None or not delta_new > form["delta_c"]:
+        if form is not None and delta_new > form["delta_c"]:
+            ratio = np.sqrt((delta_new - form["delta_c"]) / (form["delta_s"] - form["delta_c"]))
+            x_axi = form["x_axi"] + form["slope"] * (delta_new - form["delta_s"])
+            log.info("follow: normal-form predictor at delta %.6g (wrinkle amplitude x %.3g)",
+                     delta_new, ratio)
+            return x_axi + ratio * (x - form["x_axi"])
+        if cons is None or kept.get("x") is not x:
             return None
-        ratio = np.sqrt((delta_new - form["delta_c"]) / (form["delta_s"] - form["delta_c"]))
-        x_axi = form["x_axi"] + form["slope"] * (delta_new - form["delta_s"])
-        log.info("follow: normal-form predictor at delta %.6g (wrinkle amplitude x %.3g)",
-                 delta_new, ratio)
-        return x_axi + ratio * (x - form["x_axi"])
+        from .path import tangent_predictor
+
+        return tangent_predictor(self.model, cons, x, tangent=(kept["K"], kept["factor"]),
+                                 neutral=not self.axisymmetric)
 
     def solve(self, cons, guess, **newton_options):
         """``(x, iterations, residual, energy)`` of the step: plain Newton while on the
@@ -1041,11 +1067,15 @@ class BranchFollower:
     # -- after each converged step -----------------------------------------------------------
 
     def _check(self, cons, x):
-        rec, _, _ = _stability(self.model, cons, x, self.k, self.radii, self.eigen)
+        # the check's factorization is kept for the neutral-mode test and the next predictor
+        self._tangent = {}
+        rec, _, _ = _stability(self.model, cons, x, self.k, self.radii, self.eigen,
+                               keep=self._tangent)
         # once left, the path is off the branch even when the asymmetry measure cannot see it
         # (modes with m = 0 mod the mesh's rotation order, e.g. m = 32 on the default mesh)
         on_branch = self.axisymmetric and rec["asymmetry"] <= ASYMMETRY_TOL
         rec["branch"] = "axisymmetric" if on_branch else "left axisymmetric"
+        self._tangent["x"] = x
         return rec
 
     def after_step(self, cons, delta, x):
@@ -1058,6 +1088,7 @@ class BranchFollower:
             return x, dict(rec, kicks=0, minimum=True, perturbed=False)
         if self.axisymmetric:
             self.axisymmetric = False
+            self._tangent = {}       # the bisection and the switch factorize on their own
             if self.locate and self.onset is None:
                 onset = self._locate(delta, x)
                 if onset is not None and rec["branch"] == "axisymmetric":
@@ -1157,6 +1188,7 @@ class BranchFollower:
         neutral = self._neutral(cons, x, rec)
         while rec["negative_eigenvalues"] > 0 and not neutral and kicks < self.max_kicks:
             kicks += 1
+            self._tangent = {}       # the saddle's factorization: not needed past here
             dx, last = imperfection(self.model, cons, x_kept, self.imperfection,
                                     self.amplitude * max(delta, 1e-3),
                                     seed=_kick_seed(self.seed, delta, kicks), radii=self.radii)
@@ -1198,24 +1230,47 @@ class BranchFollower:
 
     def _neutral(self, cons, x, rec):
         """Whether the single negative eigenvalue of the wrinkled equilibrium ``x`` is neutral
-        (``|λ₁| <= NEUTRAL_EIGENVALUE``: the pattern's rotation, no saddle to escape).  Costs
-        one shift-invert Lanczos, only for a wrinkled state with exactly one negative eigenvalue
-        (a kick from it took 6-7 Newton iterations for an energy drop at round-off); writes
-        ``lowest_eigenvalue`` and ``lowest_wave_number`` into ``rec``."""
+        (``|λ₁| <= NEUTRAL_EIGENVALUE``: the pattern's rotation, no saddle to escape); writes
+        ``lowest_eigenvalue`` and ``lowest_wave_number`` into ``rec``.  Only for a wrinkled
+        state with exactly one negative eigenvalue (a kick from it took 6-7 Newton iterations
+        for an energy drop at round-off).
+
+        Inverse iteration with the stability check's own factorization
+        (:func:`femshell.stability.nearest_eigenpair`) gives the eigenvalue nearest zero,
+        ``ρ``, within a bound ``β``.  Neutral when ``ρ + β < 0`` -- some negative eigenvalue
+        lies in ``[ρ - β, ρ + β]``, so it is *the* negative one -- and ``ρ - β >=
+        -NEUTRAL_EIGENVALUE``.  (A saddle beside a neutral rotation whose eigenvalue rounds
+        positive is thereby not mistaken for neutral.)  Measured on the default scene: ``β`` ~
+        3e-16 against ``|ρ|`` ~ 1e-13 after 2 solves, instead of a shift-invert Lanczos (one
+        more factorization and ~13 solves, ~5 s at 1 thread).  Where ``β`` stays too large, or
+        the backend gives no factorization, the Lanczos of :func:`lowest_eigenpairs` decides
+        as before (``|λ₁| <= NEUTRAL_EIGENVALUE``).
+        """
         if rec["negative_eigenvalues"] != 1 or rec["asymmetry"] <= ASYMMETRY_TOL:
             return False
-        K = self.model.reduce_tangent(self.model.tangent(x), cons)
-        try:
-            vals, vecs = lowest_eigenpairs(K, k=2)   # (a shift nearer 0 than -1e-6 trips
-            # PARDISO's pivot perturbation, 1e-8: the shifted near-zero pivot ~ |shift|)
-        except (np.linalg.LinAlgError, ArithmeticError, RuntimeError) as err:
-            log.warning("follow: no eigenvalue for the neutral-mode check (%s); kicking", err)
-            return False
-        m = wave_number(self.model, cons.Z @ vecs[:, 0], self.radii)
-        rec.update(lowest_eigenvalue=float(vals[0]), lowest_wave_number=int(m))
-        neutral = abs(vals[0]) <= NEUTRAL_EIGENVALUE
+        rho, bound, vector = np.nan, np.inf, None
+        tangent = self._tangent
+        if tangent.get("factor") is not None and tangent.get("x") is x:
+            rho, vector, bound = nearest_eigenpair(tangent["K"], tangent["factor"])
+        if bound < abs(rho):          # certified sign
+            m = wave_number(self.model, cons.Z @ vector, self.radii)
+            neutral = rho + bound < 0 and rho - bound >= -NEUTRAL_EIGENVALUE
+            detail = f"bound {bound:.1e}"
+        else:
+            K = self.model.reduce_tangent(self.model.tangent(x), cons)
+            try:
+                vals, vecs = lowest_eigenpairs(K, k=2)   # (a shift nearer 0 than -1e-6 trips
+                # PARDISO's pivot perturbation, 1e-8: the shifted near-zero pivot ~ |shift|)
+            except (np.linalg.LinAlgError, ArithmeticError, RuntimeError) as err:
+                log.warning("follow: no eigenvalue for the neutral-mode check (%s); kicking",
+                            err)
+                return False
+            rho, m = float(vals[0]), wave_number(self.model, cons.Z @ vecs[:, 0], self.radii)
+            neutral = abs(rho) <= NEUTRAL_EIGENVALUE
+            detail = f"next {vals[1]:.2e}"
+        rec.update(lowest_eigenvalue=float(rho), lowest_wave_number=int(m))
         if neutral:
-            log.info("follow: the single negative eigenvalue %.2e (m = %d; next %.2e) is the "
+            log.info("follow: the single negative eigenvalue %.2e (m = %d; %s) is the "
                      "wrinkle pattern's rotation against the mesh, neutral: no kick",
-                     vals[0], m, vals[1])
+                     rho, m, detail)
         return neutral

@@ -36,6 +36,30 @@ def test_follower_below_onset_watches_and_agrees_with_damped_newton(tiny):
     assert follower.stable[0] == 1.0
 
 
+def test_wrinkled_branch_predictor_is_the_tangent_one_from_the_checks_factorization(tiny):
+    # Off the axisymmetric branch the follower predicts the next step by the tangent predictor
+    # with the factorization its stability check made at x (one solve, no factorization);
+    # the same predictor as factorizing afresh, to round-off (the rotation mode is not
+    # neutral on this stable cap, so nothing is projected out).
+    from femshell.linalg import factorization_count
+
+    model, constraints, x_p = tiny
+    dofs, s = indenter_dofs(model)
+    prescribed = constraints.with_prescribed(dofs, x_p[dofs])
+    cons, cons_next = (prescribed.with_values(dofs, x_p[dofs] - d * s[dofs]) for d in (0.2, 0.3))
+    x, _, _ = axisymmetric_newton(model, cons, tangent_predictor(model, cons, x_p))
+    follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
+    rec = follower._check(cons, x)
+    assert rec["negative_eigenvalues"] == 0 and follower._tangent["x"] is x
+    before = factorization_count()
+    guess = follower.predict(0.3, 0.2, x, cons_next)
+    assert factorization_count() == before                    # no factorization
+    fresh = tangent_predictor(model, cons_next, x)
+    assert np.abs(guess - fresh).max() <= 1e-10 * np.abs(fresh).max()
+    assert follower._tangent == {}                          # its PARDISO slot let go
+    assert follower.predict(0.3, 0.2, x, cons_next) is None   # consumed: the secant next
+
+
 def test_follower_rejects_unknown_imperfection(tiny):
     model, constraints, x_p = tiny
     with pytest.raises(ValueError, match="imperfection"):

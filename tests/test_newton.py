@@ -81,6 +81,23 @@ def test_newton_regularizes_indefinite_tangent():
     assert result.energy < problem.energy(y0)
 
 
+def test_raised_shifts_reuse_one_symbolic_analysis():
+    """Each raised shift is a rejected factorization; with the last iteration's factor also
+    alive, three factors overflowed the shared analysis' two PARDISO slots and every such
+    iteration paid a new symbolic analysis (seen sliding off a saddle: one per iteration)."""
+    from femshell.linalg import factorization_count, shared_solver
+
+    n = 23                                  # a size no other test uses: a fresh shared solver
+    solver = shared_solver(n=n)
+    if solver.backend != "pardiso":
+        pytest.skip("SuperLU has no separate symbolic analysis")
+    before = factorization_count()
+    result = newton(DoubleWell(n=n), np.full(n, 0.1), rtol=1e-10)
+    rejected = factorization_count() - before - result.iterations
+    assert rejected >= 2                    # shifts were raised (rejected factorizations) ...
+    assert solver.analyses == 1             # ... all on the first analysis
+
+
 def test_newton_rejects_bad_options(cap_problem):
     problem, y0 = cap_problem
     with pytest.raises(ValueError, match="max_iter=-1"):

@@ -1,13 +1,15 @@
 """Stability: inertia and lowest eigenpairs of the constrained tangent; wave number of a mode."""
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from femshell.mesh import polar_mesh, recipe_for
 from femshell.model import ShellModel
 from femshell.path import pressurize
+from femshell.linalg import factorize
 from femshell.stability import (check_stability, dominant_wave_number, lowest_eigenpairs,
-                                negative_eigenvalue_count)
+                                nearest_eigenpair, negative_eigenvalue_count)
 
 
 def test_eigenpairs_and_inertia_of_a_known_matrix():
@@ -19,6 +21,28 @@ def test_eigenpairs_and_inertia_of_a_known_matrix():
     # Jacobi metric D = |diag K|: the generalized eigenvalues of a diagonal K are sign(d)
     assert np.allclose(vals, [-1.0, -1.0, 1.0])
     assert vecs.shape == (d.size, 3)
+
+
+def test_nearest_eigenpair_by_inverse_iteration_with_its_bound():
+    # a random symmetric pencil with a known spectrum: K = Q diag(lam) Q^T scaled by a
+    # positive diagonal, so that D = |diag K| is not the identity
+    rng = np.random.default_rng(1)
+    n = 40
+    lam = np.concatenate([[-2e-9, 3e-6, -1e-2], np.linspace(0.1, 4.0, n - 3)])
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    s = np.exp(rng.uniform(-3.0, 3.0, n))
+    A = (Q * lam) @ Q.T
+    K = sp.csr_matrix(s[:, None] * A * s[None, :])
+    d = np.abs(K.diagonal())
+    exact = np.linalg.eigvalsh(K.toarray() / np.sqrt(np.outer(d, d)))   # K x = lam D x
+    target = exact[np.argmin(np.abs(exact))]
+    rho, v, bound = nearest_eigenpair(K, factorize(K))
+    assert bound < abs(rho) and abs(rho - target) <= bound          # the bound holds
+    assert rho == pytest.approx(target, rel=1e-6)
+    assert v @ (d * v) == pytest.approx(1.0)
+    # one solve only: the bound is still a true bound (just looser)
+    rho1, _, bound1 = nearest_eigenpair(K, factorize(K), iterations=1)
+    assert np.min(np.abs(exact - rho1)) <= bound1
 
 
 def test_dominant_wave_number_of_a_ring_pattern():

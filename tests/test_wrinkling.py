@@ -224,19 +224,60 @@ def test_default_cap_onset_on_argyris_matches_the_1d_near_threshold_analysis():
     assert result["delta_c"] == pytest.approx(onset_elements.DELTA_C_1D, rel=0.01), result
 
 
+@pytest.mark.parametrize("with_factor", [True, False])
 @pytest.mark.parametrize("lowest, neutral", [(-3e-14, True), (-5e-9, False)])
 def test_a_single_round_off_negative_eigenvalue_of_a_wrinkled_state_is_neutral(
-        monkeypatch, lowest, neutral):
+        monkeypatch, lowest, neutral, with_factor):
     # The default scene at delta = 2.863 (session 5): inertia 1 negative, lambda_1 = -3.2e-14
     # (the pattern's rotation, m = 20), next 6.0e-7; a kick along it came back to the same energy.
-    # A real saddle's eigenvalue (~1e-7 near the onset) must still be kicked.
+    # A real saddle's eigenvalue (~1e-7 near the onset) must still be kicked.  Both ways: inverse
+    # iteration with the stability check's factorization, and the Lanczos fallback without one.
+    import femshell.wrinkling as wr
+
+    follower, Cons, K = _neutral_fixture(monkeypatch, [lowest, 6e-7])
+    x = np.zeros(8)
+    follower._tangent = dict(K=K, factor=_DenseFactor(K), x=x) if with_factor else {}
+    rec = dict(negative_eigenvalues=1, asymmetry=1e-2)
+    assert bool(follower._neutral(Cons(), x, rec)) is neutral
+    assert rec["lowest_eigenvalue"] == pytest.approx(lowest, rel=1e-2, abs=1e-15)
+    # two negative (a cos / sin pair), or an axisymmetric state: never neutral
+    assert not follower._neutral(Cons(), None, dict(negative_eigenvalues=2, asymmetry=1e-2))
+    assert not follower._neutral(Cons(), None, dict(negative_eigenvalues=1, asymmetry=1e-12))
+    assert wr.NEUTRAL_EIGENVALUE == 1e-10
+
+
+def test_a_saddle_beside_a_positive_rotation_mode_is_not_neutral(monkeypatch):
+    # The rotation's eigenvalue is round-off, of either sign.  With it +3e-14 and a real saddle
+    # at -5e-3, the inertia still says one negative and the eigenvalue nearest zero is the
+    # rotation's: the test must ask that this one be the negative one (rho + bound < 0).
+    follower, Cons, K = _neutral_fixture(monkeypatch, [3e-14, -5e-3])
+    x = np.zeros(8)
+    follower._tangent = dict(K=K, factor=_DenseFactor(K), x=x)
+    rec = dict(negative_eigenvalues=1, asymmetry=1e-2)
+    assert not follower._neutral(Cons(), x, rec)
+    assert rec["lowest_eigenvalue"] == pytest.approx(3e-14, rel=1e-2)
+
+
+class _DenseFactor:
+    """A dense LU 'factorization' (PARDISO calls these tiny 2x2-block matrices singular: a
+    pivot 6e-14 is below its 1e-8 perturbation threshold; the default scene's tangent with
+    lambda_1 = -1.4e-13 factorized without a perturbed pivot)."""
+
+    def __init__(self, K):
+        self.A = K.toarray()
+
+    def solve(self, b):
+        return np.linalg.solve(self.A, b)
+
+
+def _neutral_fixture(monkeypatch, small):
+    """A follower on an 8x8 'tangent' with unit diagonal (so the Jacobi-metric eigenvalues
+    are K's own): 2x2 blocks [[1, 1 - e], [1 - e, 1]] with the eigenvalues e and 2 - e."""
     import scipy.sparse as sp
 
     import femshell.wrinkling as wr
 
-    # unit diagonal (so the Jacobi-metric eigenvalues are K's own): 2x2 blocks [[1, 1 - e],
-    # [1 - e, 1]] have the eigenvalues e and 2 - e
-    K = sp.block_diag([np.array([[1.0, 1.0 - e], [1.0 - e, 1.0]]) for e in (lowest, 6e-7)]
+    K = sp.block_diag([np.array([[1.0, 1.0 - e], [1.0 - e, 1.0]]) for e in small]
                       + [sp.identity(4)]).tocsr()
 
     class Model:
@@ -251,13 +292,8 @@ def test_a_single_round_off_negative_eigenvalue_of_a_wrinkled_state_is_neutral(
 
     monkeypatch.setattr(wr, "wave_number", lambda model, mode, radii=None: 20)
     follower = wr.BranchFollower.__new__(wr.BranchFollower)
-    follower.model, follower.radii = Model(), None
-    rec = dict(negative_eigenvalues=1, asymmetry=1e-2)
-    assert bool(follower._neutral(Cons(), np.zeros(8), rec)) is neutral
-    assert rec["lowest_eigenvalue"] == pytest.approx(lowest, rel=1e-2, abs=1e-15)
-    # two negative (a cos / sin pair), or an axisymmetric state: never neutral
-    assert not follower._neutral(Cons(), None, dict(negative_eigenvalues=2, asymmetry=1e-2))
-    assert not follower._neutral(Cons(), None, dict(negative_eigenvalues=1, asymmetry=1e-12))
+    follower.model, follower.radii, follower._tangent = Model(), None, {}
+    return follower, Cons, K
 
 
 def test_wrinkle_amplitude_is_the_amplitude_equations_minimizer(monkeypatch):
@@ -314,6 +350,7 @@ def test_normal_form_predictor_is_exact_on_a_square_root_branch():
         return x0 + d * v + np.sqrt(max(d - delta_c, 0.0)) * phi
 
     follower = wr.BranchFollower.__new__(wr.BranchFollower)
+    follower._tangent, follower.axisymmetric = {}, False
     x_axi_s = x0 + delta_s * v
     follower._normal_form = dict(delta_c=delta_c, delta_s=delta_s, x_axi=x_axi_s,
                                  slope=(x_axi_s - (x0 + delta_0 * v)) / (delta_s - delta_0))
