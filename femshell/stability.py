@@ -9,7 +9,11 @@ pairs, so the sign of a determinant misses them; femshell counts negative eigenv
 - the **lowest eigenpairs** by shift-invert Lanczos (:func:`scipy.sparse.linalg.eigsh`) in the
   Jacobi metric ``D = diag |K_ii|``: ``K φ = λ D φ``.  ``D`` is symmetric positive definite, so the
   signs of ``λ`` are those of ``K``'s eigenvalues (Sylvester again), while the scaling makes the
-  eigenvalues comparable across the very different dof types (displacements, deflections, slopes).
+  eigenvalues comparable across the very different dof types (displacements, deflections, slopes);
+- the **eigenpair nearest zero** by inverse iteration with a factorization already made (the
+  inertia's), with a residual bound on its error (:func:`nearest_eigenpair`): a few solves.  It
+  decides whether a wrinkled state's single negative eigenvalue is the pattern's neutral rotation,
+  and takes that rotation out of Newton steps and predictors (:func:`without_neutral_mode`).
 
 The wave number of a mode is read from the azimuthal Fourier spectrum of its deflection on rings.
 """
@@ -25,8 +29,8 @@ import scipy.sparse.linalg as spla
 from .linalg import factorize
 
 __all__ = ["StabilityReport", "negative_eigenvalue_count", "lowest_eigenpairs",
-           "nearest_eigenpair", "without_neutral_mode", "azimuthal_spectrum", "dominant_wave_number",
-           "check_stability"]
+           "nearest_eigenpair", "without_neutral_mode", "azimuthal_spectrum",
+           "dominant_wave_number", "check_stability"]
 
 
 @dataclass

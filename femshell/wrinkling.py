@@ -66,10 +66,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .linalg import factorize
 from .model import EquilibriumProblem
 from .newton import NewtonFailure, newton
 from .path import indent, indenter_dofs
-from .linalg import factorize
 from .stability import lowest_eigenpairs, nearest_eigenpair
 
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
