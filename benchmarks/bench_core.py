@@ -3,9 +3,11 @@
 For Morley and Argyris on polar meshes of about 20k, 80k and 320k triangles (the default cap,
 tau = 188.83, at a pressurized-and-indented state), the median of ``--repeat`` runs of each
 stage; a table is printed and JSON written.  The naive path (scikit-fem forms + scipy spsolve) is
-timed beside femshell's at the smallest size with ``--naive``.
+timed beside femshell's with ``--naive``, at every size up to ``--naive-max`` triangles
+(default 100k: SuperLU's fill makes the naive solve minutes long past that).
 
     python benchmarks/bench_core.py [--sizes 20000 80000 320000] [--elements morley argyris]
+                                    [--naive] [--naive-max 100000] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -31,18 +33,20 @@ def _median(fn, repeat):
 
 
 def _mesh_for(triangles):
-    """The polar default-cap mesh whose size is nearest ``triangles`` (varying m_max and level)."""
+    """The polar default-cap mesh whose size is nearest ``triangles`` (varying level, m_max and
+    sectors per wavelength): 20.4k, 86.8k, 360.7k triangles for the default sizes."""
     from femshell.mesh import polar_mesh, recipe_for
 
     best = None
-    for level in (-1, 0, 1, 2):
-        for m_max in (24, 48, 96, 192):
-            recipe = recipe_for(14.965, m_max, delta_max=5.0, tau=188.83, level=level)
-            mesh = polar_mesh(recipe)
-            err = abs(np.log(mesh.t.shape[1] / triangles))
-            if best is None or err < best[0]:
-                best = (err, mesh, level, m_max)
-    return best[1:]
+    for level in (-1, 0, 1):                   # (level 2 starts at 565k triangles)
+        for m_max in (24, 96, 192, 384):
+            for per_wavelength in (8, 12, 24):
+                recipe = recipe_for(14.965, m_max, delta_max=5.0, tau=188.83, level=level,
+                                    elements_per_wavelength=per_wavelength)
+                err = abs(np.log(polar_mesh(recipe).t.shape[1] / triangles))
+                if best is None or err < best[0]:
+                    best = (err, recipe, level, m_max)
+    return polar_mesh(best[1]), best[2], best[3]
 
 
 def bench(element, triangles, repeat, naive=False):
@@ -86,7 +90,9 @@ def main(argv=None):
     parser.add_argument("--elements", nargs="+", default=["morley", "argyris"])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--naive", action="store_true",
-                        help="also time scikit-fem forms + scipy spsolve at the smallest size")
+                        help="also time scikit-fem forms + scipy spsolve (up to --naive-max)")
+    parser.add_argument("--naive-max", type=int, default=100000,
+                        help="largest mesh (triangles) the naive path is timed on")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "core.json"))
     args = parser.parse_args(argv)
     machine = dict(platform=platform.platform(), processor=platform.processor(),
@@ -96,7 +102,8 @@ def main(argv=None):
     for element in args.elements:
         for i, size in enumerate(sorted(args.sizes)):
             try:
-                row = bench(element, size, args.repeat, naive=args.naive and i == 0)
+                row = bench(element, size, args.repeat,
+                            naive=args.naive and (i == 0 or size <= args.naive_max))
             except MemoryError as err:
                 row = dict(element=element, triangles=size, error=f"MemoryError: {err}")
             rows.append(row)
@@ -104,7 +111,7 @@ def main(argv=None):
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)
             Path(args.out).write_text(json.dumps(dict(machine=machine, rows=rows), indent=2))
     cols = ["element", "triangles", "dofs", "setup_s", "residual_s", "tangent_s", "reduce_s",
-            "factorize_s", "solve_s", "newton_iteration_s"]
+            "factorize_s", "solve_s", "newton_iteration_s", "naive_iteration_s", "speedup"]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:

@@ -280,18 +280,20 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                 cache.update(n=y.size, factor=factor if mu == 0.0 else None)
         step = np.abs(p).max() / (1.0 + np.abs(y).max())
         slope = g @ p
-        alpha, projected = 1.0, False
+        alpha, full = 1.0, None
         while True:
-            if alpha == 0.5 and mu == 0.0 and factor is not None and not projected:
+            if alpha == 0.5 and mu == 0.0 and factor is not None and full is None:
                 # the full unshifted step was rejected: a nearly neutral mode (a wrinkle
                 # pattern's rotation against the mesh) may carry it far past where the energy
-                # is quadratic along that mode.  Take the step without it, once.
-                projected = True
+                # is quadratic along that mode.  Try the full step without it, once; if that
+                # is rejected too, backtrack along the step itself as before.
                 q = _without_neutral_mode(K, factor, p)
+                full = (p, step, slope)
                 if q is not None:
                     p, alpha = q, 1.0
-                    step = np.abs(p).max() / (1.0 + np.abs(y).max())
-                    slope = g @ p
+                    step, slope = np.abs(p).max() / (1.0 + np.abs(y).max()), g @ q
+            elif alpha == 0.5 and full is not None and p is not full[0]:
+                p, step, slope = full
             y_try = y + alpha * p
             e_try = problem.energy(y_try)
             flat = abs(e_try - energy) <= flat_tol * max(1.0, abs(energy))
@@ -309,7 +311,10 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                     break
             if flat:
                 g_try = problem.gradient(y_try)
-                if np.linalg.norm(g_try) / ref < res:
+                # (the step without the neutral mode must at least halve the residual: it
+                # moves little, and a round-off decrease is no progress)
+                gain = 0.5 if full is not None and p is not full[0] else 1.0
+                if np.linalg.norm(g_try) / ref < gain * res:
                     break
             alpha *= 0.5
             if alpha < min_alpha:

@@ -160,6 +160,67 @@ class FlatOvershoot:
         return sp.diags(self.eps * (1.0 + y ** 2) ** -1.5).tocsr()
 
 
+class Rotated:
+    """A stiff coordinate ``u`` and a nearly neutral one ``w`` (a wrinkle pattern's rotation),
+    mixed into ``y = ((u + w) / √2, (u - w) / √2)`` so that ``diag K`` is the stiff part's:
+    ``E = ½ (u - 1)² + e_w(w)``."""
+
+    residual_scale = 1.0
+
+    def __init__(self, e_w, de_w, d2e_w):
+        self.e_w, self.de_w, self.d2e_w = e_w, de_w, d2e_w
+        self.R = np.array([[1.0, 1.0], [1.0, -1.0]]) / np.sqrt(2.0)   # y = R (u, w), R = R^T
+
+    def energy(self, y):
+        u, w = self.R @ y
+        return 0.5 * (u - 1.0) ** 2 + self.e_w(w)
+
+    def gradient(self, y):
+        u, w = self.R @ y
+        return self.R @ np.array([u - 1.0, self.de_w(w)])
+
+    def hessian(self, y):
+        u, w = self.R @ y
+        return sp.csr_matrix(self.R @ np.diag([1.0, self.d2e_w(w)]) @ self.R)
+
+
+def test_newton_drops_a_nearly_neutral_mode_from_a_rejected_full_step(monkeypatch):
+    """``e_w = A (1 - cos w)``, ``A = 5e-10``, from ``w = 1.2`` with ``u`` 5e-8 short of 1: the
+    Jacobi-metric eigenvalue along ``w`` is 3.6e-10 (nearly neutral), the full Newton step
+    rotates ``w`` by -2.57 and raises the energy by 1.6e-10 (rejected); without its ``w`` part
+    the step lands ``u`` on 1 and the residual, 4.7e-10 now all along ``w``, meets rtol: one
+    iteration, ``w`` unmoved (the old line search halved the step and rotated ``w`` to -0.09).
+    SuperLU: PARDISO perturbs this 2x2 matrix's 3.6e-10 pivot (a large tangent spreads a
+    global mode's small eigenvalue over many pivots: the default scene's factorized unperturbed)."""
+    monkeypatch.setenv("FEMSHELL_SOLVER", "superlu")
+    A = 5e-10
+    problem = Rotated(lambda w: A * (1 - np.cos(w)), lambda w: A * np.sin(w),
+                      lambda w: A * np.cos(w))
+    y0 = problem.R @ np.array([1.0 - 5e-8, 1.2])
+    result = newton(problem, y0, rtol=1e-9)
+    u, w = problem.R @ result.state
+    assert result.iterations == 1 and result.history[-1]["step"] == 1.0
+    assert result.residual <= 1e-9
+    assert u == pytest.approx(1.0, abs=1e-10) and w == pytest.approx(1.2, abs=1e-9)
+
+
+def test_newton_falls_back_to_the_step_itself_when_dropping_the_mode_does_not_pay(monkeypatch):
+    """The same ``w`` mode with ``u`` already at 1: all of the residual (4.7e-10) is along
+    ``w``, so the step without it gains nothing (the residual must at least halve), and the line
+    search goes on along the full step as before: accepted at 1/2, ``w`` from 1.2 to
+    1.2 - tan(1.2) / 2 = -0.086."""
+    monkeypatch.setenv("FEMSHELL_SOLVER", "superlu")     # (see the test above)
+    A = 5e-10
+    problem = Rotated(lambda w: A * (1 - np.cos(w)), lambda w: A * np.sin(w),
+                      lambda w: A * np.cos(w))
+    with pytest.raises(NewtonFailure) as failed:       # one iteration only: not converged
+        newton(problem, problem.R @ np.array([1.0, 1.2]), rtol=1e-12, max_iter=1)
+    last = failed.value.history[-1]
+    u, w = problem.R @ failed.value.state
+    assert last["iteration"] == 1 and last["step"] == 0.5 and last["shift"] == 0.0
+    assert w == pytest.approx(1.2 - 0.5 * np.tan(1.2), rel=1e-4)   # (solve to cond ~ 3e9)
+
+
 def test_newton_stops_at_energy_round_off_stagnation():
     """From ``y = 3`` the full step (to -27) raises the energy beyond round-off, the steps 1/2
     and 1/4 raise the residual; the step 1/8 (to -0.75) is accepted on the residual.  The Newton

@@ -9,7 +9,8 @@ from femshell.model import ShellModel
 from femshell.path import pressurize
 from femshell.linalg import factorize
 from femshell.stability import (check_stability, dominant_wave_number, lowest_eigenpairs,
-                                nearest_eigenpair, negative_eigenvalue_count)
+                                nearest_eigenpair, negative_eigenvalue_count,
+                                without_neutral_mode)
 
 
 def test_eigenpairs_and_inertia_of_a_known_matrix():
@@ -43,6 +44,31 @@ def test_nearest_eigenpair_by_inverse_iteration_with_its_bound():
     # one solve only: the bound is still a true bound (just looser)
     rho1, _, bound1 = nearest_eigenpair(K, factorize(K), iterations=1)
     assert np.min(np.abs(exact - rho1)) <= bound1
+
+
+def test_without_neutral_mode_projects_only_a_nearly_neutral_mode():
+    # unit diagonal: 2x2 blocks [[1, 1 - e], [1 - e, 1]] have eigenvalues e and 2 - e, the
+    # e-mode (1, -1) / sqrt(2); the rest of the spectrum is 1
+    def matrix(e):
+        return sp.block_diag([np.array([[1.0, 1.0 - e], [1.0 - e, 1.0]]),
+                              sp.identity(6)]).tocsr()
+
+    class Dense:       # (PARDISO perturbs the 4e-10 pivot of this tiny matrix: singular)
+        def __init__(self, K):
+            self.A = K.toarray()
+
+        def solve(self, b):
+            return np.linalg.solve(self.A, b)
+
+    p = np.arange(1.0, 9.0)
+    K = matrix(4e-10)
+    q, rho = without_neutral_mode(K, Dense(K), p)
+    assert rho == pytest.approx(4e-10, rel=1e-3)
+    assert q[0] - q[1] == pytest.approx(0.0, abs=1e-9)        # the (1, -1) part removed
+    assert np.allclose(q[2:], p[2:]) and q[0] + q[1] == pytest.approx(p[0] + p[1])
+    K = matrix(1e-6)                                           # soft, but not neutral
+    q, rho = without_neutral_mode(K, Dense(K), p)
+    assert q is None and rho == pytest.approx(1e-6, rel=1e-3)
 
 
 def test_dominant_wave_number_of_a_ring_pattern():
