@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from .linalg import equilibrated, shared_solver
+from .linalg import EquilibratedFactor, equilibrated, shared_solver
 
 __all__ = ["NewtonFailure", "NewtonResult", "newton"]
 
@@ -161,14 +161,7 @@ def _without_neutral_mode(K, cache, p):
     is the step's own factorization."""
     from .stability import without_neutral_mode
 
-    factor, s = cache
-
-    class _Solve:             # K⁻¹ through the equilibrated factor: K⁻¹ = S (S K S)⁻¹ S
-        @staticmethod
-        def solve(b):
-            return s * factor.solve(s * b)
-
-    q, rho = without_neutral_mode(K, _Solve, p)
+    q, rho = without_neutral_mode(K, EquilibratedFactor(*cache), p)   # K⁻¹ = S (S K S)⁻¹ S
     if q is not None:
         log.debug("newton: step without a nearly neutral mode (eigenvalue %.2e)", rho)
     return q
@@ -280,20 +273,20 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                 cache.update(n=y.size, factor=factor if mu == 0.0 else None)
         step = np.abs(p).max() / (1.0 + np.abs(y).max())
         slope = g @ p
-        alpha, full = 1.0, None
+        alpha, full, dropped = 1.0, None, False
         while True:
             if alpha == 0.5 and mu == 0.0 and factor is not None and full is None:
                 # the full unshifted step was rejected: a nearly neutral mode (a wrinkle
                 # pattern's rotation against the mesh) may carry it far past where the energy
                 # is quadratic along that mode.  Try the full step without it, once; if that
                 # is rejected too, backtrack along the step itself as before.
-                q = _without_neutral_mode(K, factor, p)
                 full = (p, step, slope)
+                q = _without_neutral_mode(K, factor, p)
                 if q is not None:
-                    p, alpha = q, 1.0
-                    step, slope = np.abs(p).max() / (1.0 + np.abs(y).max()), g @ q
-            elif alpha == 0.5 and full is not None and p is not full[0]:
-                p, step, slope = full
+                    p, alpha, dropped = q, 1.0, True
+                    step, slope = np.abs(q).max() / (1.0 + np.abs(y).max()), g @ q
+            elif alpha == 0.5 and dropped:
+                (p, step, slope), dropped = full, False
             y_try = y + alpha * p
             e_try = problem.energy(y_try)
             flat = abs(e_try - energy) <= flat_tol * max(1.0, abs(energy))
@@ -313,8 +306,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                 g_try = problem.gradient(y_try)
                 # (the step without the neutral mode must at least halve the residual: it
                 # moves little, and a round-off decrease is no progress)
-                gain = 0.5 if full is not None and p is not full[0] else 1.0
-                if np.linalg.norm(g_try) / ref < gain * res:
+                if np.linalg.norm(g_try) / ref < (0.5 if dropped else 1.0) * res:
                     break
             alpha *= 0.5
             if alpha < min_alpha:

@@ -174,9 +174,9 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
         ``constraints`` prescribe the new values (its ``Z`` that of ``x``'s constraints).
     x : ndarray, shape (n_dofs,)
         The converged state.
-    tangent : tuple ``(K_y, factor)``, optional
-        The reduced tangent at ``x`` and a factorization of it, already made (a stability
-        check's): then the predictor costs one solve.
+    tangent : tuple ``(K, K_y, factor)``, optional
+        The tangent at ``x``, its reduction and a factorization of that, already made (a
+        stability check's): then the predictor costs one solve.
     neutral : bool, default False
         Remove from ``dy`` its component along a nearly neutral mode of ``K_y``
         (:func:`femshell.stability.without_neutral_mode`: a wrinkle pattern's rotation).
@@ -185,12 +185,10 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
     """
     from .linalg import factorize
 
-    K = model.tangent(x)
+    K, K_y, factor = tangent if tangent is not None else (model.tangent(x), None, None)
     x_g = constraints.expand(constraints.restrict(x))
     rhs = -constraints.reduce_vector(K @ (x_g - x))
-    if tangent is not None:
-        K_y, factor = tangent
-    else:
+    if factor is None:
         K_y = model.reduce_tangent(K, constraints)
         try:
             factor = factorize(K_y)

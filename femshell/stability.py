@@ -66,6 +66,13 @@ class StabilityReport:
         return int(self.wave_numbers[0]) if self.wave_numbers.size else -1
 
 
+def _jacobi_diagonal(K):
+    """``diag D = |K_ii|`` of the Jacobi metric (1 where ``K_ii = 0``), shape (m,)."""
+    d = np.abs(K.diagonal())
+    d[d == 0] = 1.0
+    return d
+
+
 def negative_eigenvalue_count(K) -> int | None:
     """Number of negative eigenvalues of the symmetric sparse ``K`` from its factorization's
     inertia, or ``None`` when the backend cannot tell."""
@@ -96,8 +103,7 @@ def lowest_eigenpairs(K, k: int = 4, shift: float | None = None, tol: float = 1e
     K = sp.csr_matrix(K)
     m = K.shape[0]
     k = int(min(k, m - 2))
-    d = np.abs(K.diagonal())
-    d[d == 0] = 1.0
+    d = _jacobi_diagonal(K)
     D = sp.diags(d).tocsr()
     sigma = -1e-6 if shift is None else float(shift)
     shifted = K.copy()            # K - σD on K's own pattern: the tangent's cached PARDISO
@@ -153,8 +159,7 @@ def nearest_eigenpair(K, factor, iterations: int = 6, rtol: float = 1e-2, seed: 
         ``β``: an eigenvalue lies within ``β`` of ``rho``.
     """
     K = sp.csr_matrix(K)
-    d = np.abs(K.diagonal())
-    d[d == 0] = 1.0
+    d = _jacobi_diagonal(K)
     v = np.random.default_rng(seed).standard_normal(K.shape[0])
     v /= np.sqrt(v @ (d * v))
     rho, bound = np.nan, np.inf
@@ -203,8 +208,7 @@ def without_neutral_mode(K, factor, p, threshold: float = NEUTRAL_MODE):
     rho, v, bound = nearest_eigenpair(K, factor, iterations=4, rtol=1e-2)
     if not (np.isfinite(rho) and abs(rho) + bound <= threshold):
         return None, rho
-    d = np.abs(sp.csr_matrix(K).diagonal())
-    d[d == 0] = 1.0
+    d = _jacobi_diagonal(K)
     return p - (v @ (d * p)) * v, rho
 
 

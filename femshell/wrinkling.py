@@ -221,10 +221,12 @@ def _indenter_constraints(model, constraints, x_p, kind, punch_radius):
 def _stability(model, cons, x, k, radii, eigen=True, keep=None):
     """Stability record of the equilibrium ``x`` under ``cons``, and ``(vals, modes)``.
 
-    ``keep``: a dict that receives the reduced tangent ``"K"`` and its ``"factor"`` (the one
-    that gave the inertia), for a later :func:`femshell.stability.nearest_eigenpair`."""
+    ``keep``: a dict that receives the tangent ``"tangent"``, its reduction ``"K"`` and the
+    reduction's ``"factor"`` (the one that gave the inertia), for a later
+    :func:`femshell.stability.nearest_eigenpair` or :func:`femshell.path.tangent_predictor`."""
     t0 = time.perf_counter()
-    K = model.reduce_tangent(model.tangent(x), cons)
+    tangent = model.tangent(x)
+    K = model.reduce_tangent(tangent, cons)
     try:
         factor = factorize(K)
         negative = None if factor.inertia is None else int(factor.inertia[1])
@@ -232,7 +234,7 @@ def _stability(model, cons, x, k, radii, eigen=True, keep=None):
     except np.linalg.LinAlgError:        # a zero eigenvalue: at (or on) a bifurcation
         factor, negative, singular = None, None, True
     if keep is not None and factor is not None:
-        keep.update(K=K, factor=factor)
+        keep.update(tangent=tangent, K=K, factor=factor)
     del factor                           # (else its PARDISO slot stays taken)
     vals, modes, m = np.array([np.nan]), None, -1
     if eigen or negative is None:
@@ -1040,7 +1042,8 @@ class BranchFollower:
             return None
         from .path import tangent_predictor
 
-        return tangent_predictor(self.model, cons, x, tangent=(kept["K"], kept["factor"]),
+        return tangent_predictor(self.model, cons, x,
+                                 tangent=(kept["tangent"], kept["K"], kept["factor"]),
                                  neutral=not self.axisymmetric)
 
     def solve(self, cons, guess, **newton_options):
@@ -1257,7 +1260,8 @@ class BranchFollower:
             neutral = rho + bound < 0 and rho - bound >= -NEUTRAL_EIGENVALUE
             detail = f"bound {bound:.1e}"
         else:
-            K = self.model.reduce_tangent(self.model.tangent(x), cons)
+            K = tangent["K"] if tangent.get("x") is x else self.model.reduce_tangent(
+                self.model.tangent(x), cons)
             try:
                 vals, vecs = lowest_eigenpairs(K, k=2)   # (a shift nearer 0 than -1e-6 trips
                 # PARDISO's pivot perturbation, 1e-8: the shifted near-zero pivot ~ |shift|)
