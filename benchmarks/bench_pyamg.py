@@ -16,15 +16,15 @@ Medians of ``--repeat`` runs, machine printed, JSON written.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+from _results import write_result   # (benchmarks/_results.py)
 
 TAU, NU, CAP = 188.83099019266635, 0.3, 14.966629547095765
 
@@ -108,10 +108,7 @@ def main():
         med = float(np.median([r["s"] for r in runs]))
         print(f"{name:<34}{med:>10.2f}{runs[0]['iterations']:>12d}{runs[0]['rel']:>15.2e}")
         out[name] = dict(median_s=med, runs=runs)
-    path = Path(__file__).parent / "results" / f"pyamg_{out['triangles']}.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
-    print(f"wrote {path}")
+    write_result(f"pyamg_{out['triangles']}", out)
 
 
 if __name__ == "__main__":

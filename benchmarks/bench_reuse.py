@@ -12,13 +12,13 @@ count printed; JSON written to ``benchmarks/results/``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
-from pathlib import Path
 
 import numpy as np
+
+from _results import write_result   # (benchmarks/_results.py)
 
 TAU, NU, CAP = 188.83099019266635, 0.3, 14.966629547095765
 
@@ -69,10 +69,7 @@ def main():
         out["reuse" if reuse else "factorize"] = dict(median=med, runs=runs)
     ratio = out["factorize"]["median"]["indent_s"] / out["reuse"]["median"]["indent_s"]
     print(f"indent speed-up from reuse: {ratio:.2f}x")
-    path = Path(__file__).parent / "results" / f"reuse_{out['triangles']}.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
-    print(f"wrote {path}")
+    write_result(f"reuse_{out['triangles']}", out)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _results import write_result   # (benchmarks/_results.py)
+
 try:
     import tomllib
 except ModuleNotFoundError:          # Python 3.10
@@ -138,10 +140,7 @@ def main():
     print(f"{first['triangles']} triangles, {first['dofs']} dofs; onset delta_c = "
           f"{first['delta_c']}, m_c = {first['m_c']}")
     name = Path(args.scene).stem if Path(args.scene).is_file() else args.scene
-    path = Path(__file__).parent / "results" / f"scene_{name}.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
-    print(f"wrote {path}")
+    write_result(f"scene_{name}", out)
 
 
 if __name__ == "__main__":
