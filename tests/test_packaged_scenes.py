@@ -60,6 +60,9 @@ def test_paper_scene_parameters(name):
     assert math.isclose(scene.indenter.radius * scene.shell.physical.length_scale(), 0.005,
                         rel_tol=1e-9)
     assert scene.outputs.wrinkles
+    # the wrinkles are counted on the face: validation/reports/fiber_study_default/ (the faces
+    # see them on ~10x more rings than the mid-surface)
+    assert scene.outputs.fiber == "bottom"
     if name != "default":  # the default scene predates [wrinkling]; it is not edited here
         assert scene.wrinkling.follow and scene.mesh.m_max == "auto"
         assert scene.outputs.vtk and scene.outputs.plots
