@@ -205,6 +205,16 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
     return x_g + constraints.Z @ dy
 
 
+#: A step that converged in at most this many Newton iterations is followed by a 1.5x longer one.
+#: On the wrinkled branch short steps still cost 5 (benchmarks/bench_wrinkled_steps.py, default cap
+#: at delta = 6.376: h = 0.125 -> 5 iterations, 56 factorizations per unit delta; h = 0.25 -> 8, 40),
+#: so after a pattern change the steps stay short (paper-tau188-d15: 0.08-0.13 from delta = 10.85 on,
+#: most at 5 iterations).  5 instead of 4, measured on that run's stretch 11.26 -> 13.41: 12 steps and
+#: 83 Newton iterations instead of 17 and 96 -- not adopted yet: it changes every path that has a
+#: 5-iteration step (the default scene's first step past the switch), and those are not re-measured.
+FAST_ITERATIONS = 4
+
+
 def indent(model, constraints, pressurized_state, depths, kind="point", punch_radius=None,
            initial_step=0.25, min_step=1e-4, max_step=1.0, start=None, on_step=None,
            follower=None, **newton_options):
@@ -212,9 +222,9 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
 
     Each step prescribes the indenter's ``W`` values ``x_p - δ s`` (``x_p`` the pressurized
     state), predicts the new state by the secant through the last two converged states, and solves
-    by damped Newton.  The step grows by 1.5x after a fast convergence (<= 4 Newton iterations),
-    shrinks by 0.7x after a slow one (> 10), and halves on a failure; below ``min_step`` the path
-    stops with :class:`PathFailure`.  Each target depth is landed on exactly.
+    by damped Newton.  The step grows by 1.5x after a fast convergence (at most
+    :data:`FAST_ITERATIONS` Newton iterations), shrinks by 0.7x after a slow one (> 10), and halves
+    on a failure; below ``min_step`` the path stops with :class:`PathFailure`.  Each target depth is landed on exactly.
 
     Parameters
     ----------
@@ -319,7 +329,7 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
                       energy=energy, newton_iterations=iterations_total,
                       residual=residual, wall_s=time.perf_counter() - t0,
                       saved=d_new == target, **extra)
-        grown = iterations <= 4
+        grown = iterations <= FAST_ITERATIONS
         slow = iterations > 10
         taken = d_new - delta
         next_step = min(max_step, 1.5 * taken) if grown else (0.7 * taken if slow else taken)
