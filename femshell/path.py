@@ -209,9 +209,10 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
 #: On the wrinkled branch short steps still cost 5 (benchmarks/bench_wrinkled_steps.py, default cap
 #: at delta = 6.376: h = 0.125 -> 5 iterations, 56 factorizations per unit delta; h = 0.25 -> 8, 40),
 #: so after a pattern change the steps stay short (paper-tau188-d15: 0.08-0.13 from delta = 10.85 on,
-#: most at 5 iterations).  5 instead of 4, measured on that run's stretch 11.26 -> 13.41: 12 steps and
-#: 83 Newton iterations instead of 17 and 96 -- not adopted yet: it changes every path that has a
-#: 5-iteration step (the default scene's first step past the switch), and those are not re-measured.
+#: most at 5 iterations).  5 instead of 4, measured on that run from delta = 11.26 to 15: 17 steps,
+#: 125 Newton iterations, 142 factorizations instead of 27, 144, 171 -- but it ended in another
+#: wrinkled minimum (energy 97.111 against 91.653, force 29.337 against 28.961 at delta = 15): the
+#: step length picks the branch, so 4 stays until the two states are understood.
 FAST_ITERATIONS = 4
 
 
