@@ -7,7 +7,8 @@ The step is the path's own (:func:`femshell.path.indent` with the scene's
 factorization, damped Newton, the stability check of the end state; a failed step is halved as in
 a run).  The cost unit is the factorization (``femshell.linalg.factorization_count``: Newton's, the
 rejected Levenberg-Marquardt shifts', the stability check's); its count does not depend on the
-machine or its load.  Factorizations per unit delta, ``fact / h``, say which step length follows
+machine's load, though near the pattern's neutral rotation a step's count can move by round-off
+(measured: 5 Newton iterations in a run, 8 for the same step here).  Factorizations per unit delta, ``fact / h``, say which step length follows
 the branch cheapest.  ``--predictor`` adds the secant and a quadratic predictor (through the step
 before, with the tangent) for the same step, Newton alone from each.
 
@@ -37,10 +38,10 @@ def main():
     from femshell.linalg import factorization_count, resolve_backend
     from femshell.model import EquilibriumProblem
     from femshell.newton import NewtonFailure, newton
-    from femshell.path import PathFailure, indent, indenter_dofs
+    from femshell.path import PathFailure, indent
     from femshell.run import _newton_options, build_model
     from femshell.scene import load_scene
-    from femshell.wrinkling import BranchFollower
+    from femshell.wrinkling import BranchFollower, _indenter_constraints
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
@@ -66,12 +67,7 @@ def main():
                          "branch: pick a step past the onset")
     x_p, x_a, d_a = state(0), state(args.step), float(row["delta"])
     kind, radius = scene.indenter.kind, scene.indenter.radius or None
-    dofs, s = indenter_dofs(model, kind, radius)
-    prescribed = constraints.with_prescribed(dofs, x_p[dofs])
-
-    def admissible(delta):
-        return prescribed.with_values(dofs, x_p[dofs] - delta * s[dofs])
-
+    admissible = _indenter_constraints(model, constraints, x_p, kind, radius)   # delta -> cons
     options = _newton_options(scene)
 
     def follower():                       # a fresh follower, its check made at the start state
@@ -99,13 +95,13 @@ def main():
         except (PathFailure, NewtonFailure) as err:   # a failed step is a result here
             status = f"failed: {err}"[:200]
         fact, wall = factorization_count() - f0, time.perf_counter() - t0
-        last = records[-1] if records else {}
+        end = dict(energy=float(records[-1]["energy"]),
+                   negative_eigenvalues=int(records[-1].get("negative_eigenvalues", -1))
+                   ) if records else dict(energy=None, negative_eigenvalues=None)
         steps.append(dict(h=h, status=status, substeps=len(records),
                           newton=[int(r["newton_iterations"]) for r in records],
                           factorizations=fact, factorizations_per_delta=fact / h, wall_s=wall,
-                          energy=None if not records else float(last["energy"]),
-                          negative_eigenvalues=None if not records
-                          else int(last.get("negative_eigenvalues", -1))))
+                          **end))
         print(f"h = {h:g}: {status}; {len(records)} step(s), Newton {steps[-1]['newton']}, "
               f"{fact} factorizations ({fact / h:.1f} per unit delta), {wall:.1f} s", flush=True)
 

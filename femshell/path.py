@@ -225,7 +225,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     state), predicts the new state by the secant through the last two converged states, and solves
     by damped Newton.  The step grows by 1.5x after a fast convergence (at most
     :data:`FAST_ITERATIONS` Newton iterations), shrinks by 0.7x after a slow one (> 10), and halves
-    on a failure; below ``min_step`` the path stops with :class:`PathFailure`.  Each target depth is landed on exactly.
+    on a failure; below ``min_step`` the path stops with :class:`PathFailure`.  Each target depth
+    is landed on exactly.
 
     Parameters
     ----------
