@@ -9,6 +9,7 @@ Every converged step is on disk as soon as it is computed (:class:`femshell.rund
 from __future__ import annotations
 
 import logging
+import os
 import platform
 import time
 from pathlib import Path
@@ -71,6 +72,23 @@ def _newton_options(scene: Scene) -> dict:
     return dict(rtol=scene.solver.tol, max_iter=scene.solver.max_iter)
 
 
+def _machine() -> dict:
+    """Where the run ran: platform, CPU model, CPU count, the thread setting, the solver."""
+    from .linalg import resolve_backend
+
+    processor = platform.processor()
+    try:                                   # Linux: platform.processor() is often empty
+        with open("/proc/cpuinfo", encoding="utf-8") as handle:
+            processor = next((line.split(":", 1)[1].strip() for line in handle
+                              if line.startswith("model name")), processor)
+    except OSError:
+        pass
+    threads = next((f"{k}={os.environ[k]}" for k in ("MKL_NUM_THREADS", "OMP_NUM_THREADS")
+                    if os.environ.get(k)), "default")
+    return dict(platform=platform.platform(), processor=processor, cpus=os.cpu_count(),
+                threads=threads, solver=resolve_backend("auto"))
+
+
 def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bool = False) -> dict:
     """Run ``scene`` into the folder ``out``; return the summary (also in ``summary.json``).
 
@@ -83,9 +101,6 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
     KeyboardInterrupt
         SIGINT/SIGTERM: the summary says "interrupted" and where.
     """
-    from .linalg import resolve_backend
-    import os
-
     if scene.solver.backend != "auto":
         os.environ["FEMSHELL_SOLVER"] = scene.solver.backend
     run = RunDir(out, scene, resume=resume, overwrite=overwrite)
@@ -98,8 +113,7 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
     timings = dict(run.summary.get("timings", {}))
     run.write_summary(
         femshell=__version__, status="running", scene=scene.name,
-        machine=dict(platform=platform.platform(), processor=platform.processor(),
-                     cpus=os.cpu_count(), solver=resolve_backend("auto")),
+        machine=_machine(),
         parameters=dict(tau=scene.shell.tau, nu=scene.shell.nu,
                         cap_radius=scene.shell.cap_radius, indenter=scene.indenter.kind,
                         punch_radius=scene.indenter.radius, depths=list(scene.indenter.depths),

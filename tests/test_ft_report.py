@@ -150,6 +150,26 @@ def test_partial_and_missing_cases_are_said_plainly(tmp_path, ft_report):
     assert data["runs"][0]["results"][2]["verdict"] == "FAIL"
 
 
+def test_path_cost_per_stretch_between_saved_depths(tmp_path, ft_report):
+    """The synthetic path: pressurize (4 Newton iterations, 1 s), then seven indentation steps
+    of 5 iterations and 1 s each, saved at delta = 2, 5, 15 and one step (20) past the last
+    saved depth; no factorizations column (an older run): shown as '-', not as 0."""
+    write_synthetic_run(tmp_path / "synthetic")
+    out = tmp_path / "out"
+    report = ft_report.build_report([tmp_path / "synthetic"], out, nt=False)
+    cost = report["runs"][0]["cost"]
+    got = [(c["stretch"], c["steps"], c["newton"], c["factorizations"], c["wall_s"])
+           for c in cost["rows"]]
+    assert got == [("pressurize", 1, 4, None, 1.0), ("delta 0 -> 2", 2, 10, None, 2.0),
+                   ("delta 2 -> 5", 2, 10, None, 2.0), ("delta 5 -> 15", 2, 10, None, 2.0),
+                   ("delta 15 -> 20 (past the last saved depth)", 1, 5, None, 1.0)]
+    total = cost["total"]
+    assert (total["steps"], total["newton"], total["wall_s"], total["kicks"]) == (8, 39, 8.0, 0)
+    text = (out / "report.md").read_text()
+    assert "| delta 2 -> 5 | 2 | 10 | - | 2 | 1 | 0 |" in text
+    assert "| **total** | 8 | 39 | - | 8 | 1 | 0 |" in text
+
+
 def test_missing_folder_and_no_wrinkles_file(tmp_path, ft_report):
     empty = tmp_path / "empty"
     empty.mkdir()

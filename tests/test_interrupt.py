@@ -172,6 +172,8 @@ def _check_same_as_clean(out, clean):
                                        atol=1e-12, err_msg=column)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "complete"
+    # where it ran, for the reports' cost tables (the thread setting is the environment's)
+    assert set(summary["machine"]) >= {"platform", "processor", "cpus", "threads", "solver"}
 
 
 def _resume(workspace, out):

@@ -141,6 +141,45 @@ def read_run(path) -> dict:
     return run
 
 
+def path_cost(run) -> dict:
+    """What the run's path cost, from ``steps.csv``: per stretch between saved depths (and the
+    pressurization, and the steps past the last saved depth) the number of steps, Newton
+    iterations, factorizations (where recorded), wall time (sum and the slowest step) and kicks.
+
+    Returns ``dict(rows=[...], total={...}, timings=summary["timings"])``; each row has
+    ``stretch`` (text), ``steps``, ``newton``, ``factorizations`` (None if not recorded),
+    ``wall_s``, ``max_step_s``, ``kicks``.  Bisection points are part of the step that found
+    the onset (``femshell run`` books them there), so they are not counted separately.
+    """
+    def row(stretch, steps):
+        fact = [_float(r.get("factorizations")) for r in steps]
+        kicks = [_float(r.get("kicks"), 0.0) for r in steps]
+        walls = [_float(r.get("wall_s"), 0.0) for r in steps]
+        return dict(stretch=stretch, steps=len(steps),
+                    newton=int(sum(_float(r.get("newton_iterations"), 0.0) for r in steps)),
+                    factorizations=(None if not fact or any(math.isnan(f) for f in fact)
+                                    else int(sum(fact))),
+                    wall_s=float(sum(walls)), max_step_s=float(max(walls, default=0.0)),
+                    kicks=int(sum(k for k in kicks if not math.isnan(k))))
+
+    rows = []
+    pressurize = [r for r in run["steps"] if r.get("stage") == "pressurize"]
+    if pressurize:
+        rows.append(row("pressurize", pressurize))
+    indent = [r for r in run["steps"] if r.get("stage") == "indent"]
+    start, stretch = 0.0, []
+    for r in indent:
+        stretch.append(r)
+        if _truthy(r.get("saved")):
+            rows.append(row(f"delta {start:g} -> {_float(r.get('delta')):g}", stretch))
+            start, stretch = _float(r.get("delta")), []
+    if stretch:
+        rows.append(row(f"delta {start:g} -> {_float(stretch[-1].get('delta')):.4g} "
+                        "(past the last saved depth)", stretch))
+    total = row("total", pressurize + indent)
+    return dict(rows=rows, total=total, timings=run["summary"].get("timings") or {})
+
+
 def _step_at(run, delta):
     for d, row in run["saved_steps"].items():
         if abs(d - delta) <= DEPTH_ATOL:
@@ -590,6 +629,16 @@ def markdown(report) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _machine(run) -> str:
+    m = run["summary"].get("machine") or {}
+    parts = [str(m["processor"])] if m.get("processor") else []
+    if m.get("cpus"):
+        parts.append(f"{m['cpus']} CPUs")
+    if m.get("threads"):
+        parts.append(f"threads {m['threads']}")
+    return ", ".join(parts)
+
+
 def _run_markdown(run, target) -> list[str]:
     lines = [f"## Run `{run['label']}`", "", f"Folder `{run['path']}`."]
     if run["status"] != "complete":
@@ -610,6 +659,25 @@ def _run_markdown(run, target) -> list[str]:
               f"Scene depths {run['depths']}; "
               + (f"not reached: {run['not_reached']}." if run["not_reached"] else
                  "all reached.")]
+    cost = run.get("cost")
+    if cost and cost["rows"]:
+        lines += ["", "### Path cost", "",
+                  "From steps.csv: steps, Newton iterations, factorizations (Newton's and the "
+                  "stability checks', bisection and switch included), wall time"
+                  + (f"; machine: {_machine(run)}" if _machine(run) else "") + ".", "",
+                  "| stretch | steps | Newton | factorizations | wall s | slowest step s | kicks |",
+                  "|---|---|---|---|---|---|---|"]
+        for c in cost["rows"] + [cost["total"]]:
+            name = f"**{c['stretch']}**" if c is cost["total"] else c["stretch"]
+            lines.append(f"| {name} | {c['steps']} | {c['newton']} | "
+                         f"{'-' if c['factorizations'] is None else c['factorizations']} | "
+                         f"{c['wall_s']:.0f} | {c['max_step_s']:.0f} | {c['kicks']} |")
+        t = cost["timings"]
+        if t.get("total_s"):
+            lines += ["", f"Whole run (summary.json timings): {t['total_s']:.0f} s"
+                      + (f", of which pressurize {t['pressurize_s']:.0f} s" if t.get("pressurize_s")
+                         else "")
+                      + (f", indent {t['indent_s']:.0f} s" if t.get("indent_s") else "") + "."]
     # onset
     lines += ["", "### Onset", ""]
     onset, nt = run["onset"], run.get("nt")
@@ -716,6 +784,7 @@ def build_report(run_dirs, out_dir, target=DEFAULT_TARGET, nt=True, local=True) 
         if run["label"] in labels:  # two folders of one name: keep labels (and figures) apart
             run["label"] = f"{run['label']}-{len(runs)}"
         run["results"] = []
+        run["cost"] = path_cost(run)
         if run["tau"] is not None:
             run["nt"] = near_threshold_reference(run) if nt and run["indenter"] in (
                 "point", "flat") else None
