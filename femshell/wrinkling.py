@@ -222,8 +222,9 @@ def _stability(model, cons, x, k, radii, eigen=True, keep=None):
     """Stability record of the equilibrium ``x`` under ``cons``, and ``(vals, modes)``.
 
     ``keep``: a dict that receives the tangent ``"tangent"``, its reduction ``"K"`` and the
-    reduction's ``"factor"`` (the one that gave the inertia), for a later
-    :func:`femshell.stability.nearest_eigenpair` or :func:`femshell.path.tangent_predictor`."""
+    reduction's ``"factor"`` (the one that gave the inertia; None where the factorization found
+    the tangent singular), for a later :func:`femshell.stability.nearest_eigenpair` or
+    :func:`femshell.path.tangent_predictor`."""
     t0 = time.perf_counter()
     tangent = model.tangent(x)
     K = model.reduce_tangent(tangent, cons)
@@ -233,7 +234,10 @@ def _stability(model, cons, x, k, radii, eigen=True, keep=None):
         singular = False
     except np.linalg.LinAlgError:        # a zero eigenvalue: at (or on) a bifurcation
         factor, negative, singular = None, None, True
-    if keep is not None and factor is not None:
+    if keep is not None:
+        # also when singular (factor None): a wrinkled state's tangent can be singular to
+        # round-off (the pattern's rotation; paper-tau944-d5 at delta = 2.5, m = 54, lowest
+        # eigenvalue 3e-14), and the next predictor still wants it
         keep.update(tangent=tangent, K=K, factor=factor)
     del factor                           # (else its PARDISO slot stays taken)
     vals, modes, m = np.array([np.nan]), None, -1

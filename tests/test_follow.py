@@ -60,6 +60,35 @@ def test_wrinkled_branch_predictor_is_the_tangent_one_from_the_checks_factorizat
     assert follower.predict(0.3, 0.2, x, cons_next) is None   # consumed: the secant next
 
 
+def test_predictor_after_a_check_that_found_the_tangent_singular(tiny, monkeypatch):
+    # A wrinkled state's tangent can be singular to round-off (the pattern's rotation):
+    # paper-tau944-d5 at delta = 2.5 (m = 54, lowest eigenvalue 3e-14) -- the check's
+    # factorization raised, the check fell back to eigenvalues, and the next predictor looked
+    # for the factorization it did not keep (KeyError, the run stopped).  Now the check keeps
+    # the tangent without a factor and the predictor factorizes (shifted where needed) itself:
+    # the same tangent predictor as from scratch.
+    import femshell.wrinkling as wrinkling
+
+    model, constraints, x_p = tiny
+    dofs, s = indenter_dofs(model)
+    prescribed = constraints.with_prescribed(dofs, x_p[dofs])
+    cons, cons_next = (prescribed.with_values(dofs, x_p[dofs] - d * s[dofs]) for d in (0.2, 0.3))
+    x, _, _ = axisymmetric_newton(model, cons, tangent_predictor(model, cons, x_p))
+
+    def singular(K, *args, **kwargs):
+        raise np.linalg.LinAlgError("zero pivot (as PARDISO reports a singular tangent)")
+
+    follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
+    with monkeypatch.context() as mp:
+        mp.setattr(wrinkling, "factorize", singular)
+        rec = follower._check(cons, x)
+    assert rec["negative_eigenvalues"] == 0 and rec["lowest_eigenvalue"] > 0  # from eigsh
+    assert follower._tangent["factor"] is None and follower._tangent["x"] is x
+    guess = follower.predict(0.3, 0.2, x, cons_next)
+    fresh = tangent_predictor(model, cons_next, x)
+    assert np.abs(guess - fresh).max() <= 1e-10 * np.abs(fresh).max()
+
+
 def test_follower_rejects_unknown_imperfection(tiny):
     model, constraints, x_p = tiny
     with pytest.raises(ValueError, match="imperfection"):
