@@ -35,7 +35,9 @@ def _resolve_scene_path(arg: str | None) -> Path:
     if arg is None:
         return default_scene_path()
     path = Path(arg)
-    if not path.exists() and arg in packaged_scenes():
+    # a file of that name wins; a folder of that name (e.g. a run's own folder, named after
+    # its scene, in the working directory) is no scene file, so the packaged scene is meant
+    if not path.is_file() and arg in packaged_scenes():
         return packaged_scenes()[arg]
     return path
 

@@ -66,3 +66,19 @@ def test_paper_scene_parameters(name):
     if name != "default":  # the default scene predates [wrinkling]; it is not edited here
         assert scene.wrinkling.follow and scene.mesh.m_max == "auto"
         assert scene.outputs.vtk and scene.outputs.plots
+
+
+def test_scene_name_beside_a_folder_of_that_name(tmp_path, monkeypatch, capsys):
+    # `femshell run paper-tau944-d5 --out paper-tau944-d5 --resume`, from the folder holding the
+    # run: the argument names a folder there, not a scene file, so it is the packaged scene
+    # (was "cannot read scene file ...: Is a directory").  A file of that name still wins.
+    from femshell.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "paper-tau944-d5").mkdir()
+    assert main(["check", "paper-tau944-d5"]) == 0
+    assert 'name = "paper-tau944-d5"' in capsys.readouterr().out
+    (tmp_path / "default").write_text('name = "mine"\n[shell]\ntau = 50.0\ncap_radius = 5.0\n'
+                                      '[indenter]\nkind = "point"\ndepths = [1.0]\n')
+    assert main(["check", "default"]) == 0
+    assert 'name = "mine"' in capsys.readouterr().out
