@@ -215,6 +215,14 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
 #: step length picks the branch, so 4 stays until the two states are understood.
 FAST_ITERATIONS = 4
 
+#: With a follower, a step's first attempt gives up after this many Newton iterations (the scene's
+#: [solver] max_iter, 100 in the paper scenes, still bounds the retries from the same state and the
+#: follower's own slides off saddles).  Measured: the longest converged wrinkled steps took 31
+#: (paper-tau188-d33 at delta = 5.51) and 32 with a kick (paper-tau944-d5 at 2.93); a step that
+#: had not converged by 40 did not by 100 either (paper-tau944-d5, 3.27 -> 3.5: residual 7.2e-5
+#: after 100 iterations, 24 min at 1.3M dofs, then halved) -- the 60 iterations past 40 are saved.
+STEP_MAX_ITERATIONS = 40
+
 
 def indent(model, constraints, pressurized_state, depths, kind="point", punch_radius=None,
            initial_step=0.25, min_step=1e-4, max_step=1.0, start=None, on_step=None,
@@ -225,8 +233,9 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     state), predicts the new state by the secant through the last two converged states, and solves
     by damped Newton.  The step grows by 1.5x after a fast convergence (at most
     :data:`FAST_ITERATIONS` Newton iterations), shrinks by 0.7x after a slow one (> 10), and halves
-    on a failure; below ``min_step`` the path stops with :class:`PathFailure`.  Each target depth
-    is landed on exactly.
+    on a failure; below ``min_step`` the path stops with :class:`PathFailure`.  With a
+    ``follower``, a step's first attempt stops after :data:`STEP_MAX_ITERATIONS` iterations and
+    the retries from the same state get ``max_iter``.  Each target depth is landed on exactly.
 
     Parameters
     ----------
@@ -282,6 +291,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     targets = [d for d in depths if d > delta + 1e-12]
     saved = []
     predict = getattr(follower, "predict", None)
+    capped = follower is not None and newton_options.get("max_iter", 50) > STEP_MAX_ITERATIONS
+    retry_from = None                         # a capped attempt failed from this depth
     while targets:
         target = targets[0]
         d_new = min(delta + step, target)
@@ -295,6 +306,9 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         elif guess is None:                    # secant predictor in the global state
             guess = x + (x - prev[1]) * (d_new - delta) / (delta - prev[0])
         t0 = time.perf_counter()
+        options = newton_options
+        if capped and retry_from != delta:
+            options = dict(newton_options, max_iter=STEP_MAX_ITERATIONS)
         try:
             if follower is None:
                 result = newton(EquilibriumProblem(model, cons), cons.restrict(guess),
@@ -302,9 +316,10 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
                 x_new, iterations = cons.expand(result.state), result.iterations
                 residual, energy = result.residual, result.energy
             else:
-                x_new, iterations, residual, energy = follower.solve(cons, guess,
-                                                                     **newton_options)
+                x_new, iterations, residual, energy = follower.solve(cons, guess, **options)
         except NewtonFailure as err:
+            if options is not newton_options:
+                retry_from = delta             # the retries get the full max_iter
             step = 0.5 * (d_new - delta)
             log.warning("indent: step to delta = %.6g failed (%s); halving the step to %.3g",
                         d_new, err, step)

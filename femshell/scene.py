@@ -253,7 +253,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "solver": {
         "tol": Key("float", "-", 1e-9, "[1e-14, 1e-3]", "Newton tolerance on the scaled residual "
                    "||R||/||F_pressure||", lo=1e-14, hi=1e-3),
-        "max_iter": Key("int", "-", 40, "[1, 1000]", "Newton iterations per step", lo=1, hi=1000),
+        "max_iter": Key("int", "-", 40, "[1, 1000]",
+                        "Newton iterations per step (with [wrinkling] follow: a step's first "
+                        "attempt stops at 40, its retries and the slides off saddles get this)",
+                        lo=1, hi=1000),
         "pressure_steps": Key("int", "-", 2, "[1, 1000]", "load steps of the pressure ramp",
                               lo=1, hi=1000),
         "initial_step": Key("float", "-", 0.25, "(0, 100]", "first indentation step in delta",

@@ -89,6 +89,39 @@ def test_predictor_after_a_check_that_found_the_tangent_singular(tiny, monkeypat
     assert np.abs(guess - fresh).max() <= 1e-10 * np.abs(fresh).max()
 
 
+def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_not(tiny):
+    # femshell.path.STEP_MAX_ITERATIONS: with a follower the first attempt at a step stops after
+    # 40 Newton iterations (a step that had not converged by 40 did not by 100 either), the
+    # retry from the same converged state gets the scene's max_iter, the next step is capped
+    # again; without a follower (damped Newton sliding off a saddle by itself) nothing changes.
+    from femshell.newton import NewtonFailure
+    from femshell.path import STEP_MAX_ITERATIONS
+
+    model, constraints, x_p = tiny
+    inner = BranchFollower(model, constraints, x_p)
+    seen = []
+
+    class Recording:
+        def solve(self, cons, guess, **options):
+            seen.append(options["max_iter"])
+            if len(seen) == 1:
+                raise NewtonFailure("as if not converged within the cap", guess, [])
+            return inner.solve(cons, guess, **options)
+
+        def after_step(self, cons, delta, x):
+            return inner.after_step(cons, delta, x)
+
+    saved = indent(model, constraints, x_p, [0.5], initial_step=0.5, rtol=1e-11, max_iter=100,
+                   follower=Recording())
+    assert STEP_MAX_ITERATIONS == 40
+    assert seen == [40, 100, 40]          # 0 -> 0.5 capped, fails; 0 -> 0.25 full; 0.25 -> 0.5
+    assert saved[-1][0]["delta"] == 0.5
+    seen.clear()
+    indent(model, constraints, x_p, [0.5], initial_step=0.5, rtol=1e-11, max_iter=30,
+           follower=Recording())
+    assert seen == [30, 30, 30]           # a max_iter below the cap is the scene's own
+
+
 def test_follower_rejects_unknown_imperfection(tiny):
     model, constraints, x_p = tiny
     with pytest.raises(ValueError, match="imperfection"):

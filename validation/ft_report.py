@@ -686,7 +686,7 @@ def _run_markdown(run, target) -> list[str]:
         br = onset.get("bracket")
         lines.append(f"| femshell 2D (summary.json) | {_g(onset.get('delta_c'), '.5g')} | "
                      f"{onset.get('m_c', '-')} | "
-                     f"{'-' if not br else f'[{br[0]:.5g}, {br[1]:.5g}]'} |")
+                     f"{'-' if not br else f'[{br[0]:.8g}, {br[1]:.8g}]'} |")
     else:
         lines.append("| femshell 2D (summary.json) | not located (no \"onset\" in summary.json: "
                      "not a follow run, or not yet past the threshold) | - | - |")
