@@ -253,7 +253,9 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         Resume point: ``{"delta", "state", "previous_delta", "previous_state", "step"}``.
     on_step : callable, optional
         Called after each converged step as ``on_step(record, x)`` with the record
-        (``stage, delta, force, energy, newton_iterations, residual, wall_s, saved, next_step``).
+        (``stage, delta, force, energy, newton_iterations, residual, wall_s, saved, next_step``;
+        after failed attempts also ``failed_attempts`` and their ``failed_wall_s``, which
+        ``wall_s`` -- the converged attempt's -- leaves out).
     follower : object, optional
         Follows the path past instabilities (:class:`femshell.wrinkling.BranchFollower`): its
         ``solve(cons, guess, **newton_options)`` returns ``(x, iterations, residual, energy)``
@@ -293,6 +295,7 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     predict = getattr(follower, "predict", None)
     capped = follower is not None and newton_options.get("max_iter", 50) > STEP_MAX_ITERATIONS
     retry_from = None                         # a capped attempt failed from this depth
+    failed, failed_s = 0, 0.0                 # failed attempts since the last converged step
     while targets:
         target = targets[0]
         d_new = min(delta + step, target)
@@ -318,6 +321,7 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
             else:
                 x_new, iterations, residual, energy = follower.solve(cons, guess, **options)
         except NewtonFailure as err:
+            failed, failed_s = failed + 1, failed_s + time.perf_counter() - t0
             if options is not newton_options:
                 retry_from = delta             # the retries get the full max_iter
             step = 0.5 * (d_new - delta)
@@ -346,6 +350,9 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
                       energy=energy, newton_iterations=iterations_total,
                       residual=residual, wall_s=time.perf_counter() - t0,
                       saved=d_new == target, **extra)
+        if failed:                     # their time is not in wall_s (the converged attempt's)
+            record.update(failed_attempts=failed, failed_wall_s=failed_s)
+            failed, failed_s = 0, 0.0
         grown = iterations <= FAST_ITERATIONS
         slow = iterations > 10
         taken = d_new - delta

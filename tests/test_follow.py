@@ -111,11 +111,15 @@ def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_no
         def after_step(self, cons, delta, x):
             return inner.after_step(cons, delta, x)
 
+    records = []
     saved = indent(model, constraints, x_p, [0.5], initial_step=0.5, rtol=1e-11, max_iter=100,
-                   follower=Recording())
+                   follower=Recording(), on_step=lambda r, x: records.append(r))
     assert STEP_MAX_ITERATIONS == 40
     assert seen == [40, 100, 40]          # 0 -> 0.5 capped, fails; 0 -> 0.25 full; 0.25 -> 0.5
     assert saved[-1][0]["delta"] == 0.5
+    # the failed attempt is booked on the step that converged after it, not in its wall_s
+    assert records[0]["failed_attempts"] == 1 and records[0]["failed_wall_s"] >= 0.0
+    assert "failed_attempts" not in records[1]
     seen.clear()
     indent(model, constraints, x_p, [0.5], initial_step=0.5, rtol=1e-11, max_iter=30,
            follower=Recording())

@@ -60,7 +60,9 @@ def write_synthetic_run(folder, status="interrupted"):
         run.add_step(dict(stage="indent", load=1.0, delta=delta, force=delta, energy=-1.0 + k,
                           newton_iterations=5, residual=1e-12, wall_s=1.0, saved=saved,
                           negative_eigenvalues=0, branch="axisymmetric" if delta < 3
-                          else "wrinkled", next_step=1.0))
+                          else "wrinkled", next_step=1.0,
+                          **(dict(failed_attempts=2, failed_wall_s=30.0) if delta == 5.0
+                             else {})))
         if not saved:
             continue
         rho = _rings(delta)
@@ -153,7 +155,8 @@ def test_partial_and_missing_cases_are_said_plainly(tmp_path, ft_report):
 def test_path_cost_per_stretch_between_saved_depths(tmp_path, ft_report):
     """The synthetic path: pressurize (4 Newton iterations, 1 s), then seven indentation steps
     of 5 iterations and 1 s each, saved at delta = 2, 5, 15 and one step (20) past the last
-    saved depth; no factorizations column (an older run): shown as '-', not as 0."""
+    saved depth; no factorizations column (an older run): shown as '-', not as 0; two failed
+    attempts (30 s, not in wall_s) before the step to delta = 5."""
     write_synthetic_run(tmp_path / "synthetic")
     out = tmp_path / "out"
     report = ft_report.build_report([tmp_path / "synthetic"], out, nt=False)
@@ -166,8 +169,10 @@ def test_path_cost_per_stretch_between_saved_depths(tmp_path, ft_report):
     total = cost["total"]
     assert (total["steps"], total["newton"], total["wall_s"], total["kicks"]) == (8, 39, 8.0, 0)
     text = (out / "report.md").read_text()
-    assert "| delta 2 -> 5 | 2 | 10 | - | 2 | 1 | 0 |" in text
-    assert "| **total** | 8 | 39 | - | 8 | 1 | 0 |" in text
+    assert (cost["rows"][2]["failed"], cost["rows"][2]["failed_s"]) == (2, 30.0)
+    assert "| delta 2 -> 5 | 2 | 10 | - | 2 | 1 | 0 | 2 (30) |" in text
+    assert "| delta 5 -> 15 | 2 | 10 | - | 2 | 1 | 0 | 0 |" in text
+    assert "| **total** | 8 | 39 | - | 8 | 1 | 0 | 2 (30) |" in text
 
 
 def test_missing_folder_and_no_wrinkles_file(tmp_path, ft_report):

@@ -148,14 +148,18 @@ def path_cost(run) -> dict:
 
     Returns ``dict(rows=[...], total={...}, timings=summary["timings"])``; each row has
     ``stretch`` (text), ``steps``, ``newton``, ``factorizations`` (None if not recorded),
-    ``wall_s``, ``max_step_s``, ``kicks``.  Bisection points are part of the step that found
+    ``wall_s``, ``max_step_s``, ``kicks``, ``failed`` and ``failed_s`` (failed attempts, halved
+    and retried, and their wall time: not in ``wall_s``; recorded since 2026-12-18).  Bisection points are part of the step that found
     the onset (``femshell run`` books them there), so they are not counted separately.
     """
     def row(stretch, steps):
         fact = [_float(r.get("factorizations")) for r in steps]
         kicks = [_float(r.get("kicks"), 0.0) for r in steps]
         walls = [_float(r.get("wall_s"), 0.0) for r in steps]
+        lost = [_float(r.get("failed_wall_s"), 0.0) for r in steps]
         return dict(stretch=stretch, steps=len(steps),
+                    failed=int(sum(_float(r.get("failed_attempts"), 0.0) for r in steps)),
+                    failed_s=float(sum(x for x in lost if not math.isnan(x))),
                     newton=int(sum(_float(r.get("newton_iterations"), 0.0) for r in steps)),
                     factorizations=(None if not fact or any(math.isnan(f) for f in fact)
                                     else int(sum(fact))),
@@ -665,13 +669,16 @@ def _run_markdown(run, target) -> list[str]:
                   "From steps.csv: steps, Newton iterations, factorizations (Newton's and the "
                   "stability checks', bisection and switch included), wall time"
                   + (f"; machine: {_machine(run)}" if _machine(run) else "") + ".", "",
-                  "| stretch | steps | Newton | factorizations | wall s | slowest step s | kicks |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| stretch | steps | Newton | factorizations | wall s | slowest step s | kicks "
+                  "| failed attempts (s) |",
+                  "|---|---|---|---|---|---|---|---|"]
         for c in cost["rows"] + [cost["total"]]:
             name = f"**{c['stretch']}**" if c is cost["total"] else c["stretch"]
             lines.append(f"| {name} | {c['steps']} | {c['newton']} | "
                          f"{'-' if c['factorizations'] is None else c['factorizations']} | "
-                         f"{c['wall_s']:.0f} | {c['max_step_s']:.0f} | {c['kicks']} |")
+                         f"{c['wall_s']:.0f} | {c['max_step_s']:.0f} | {c['kicks']} | "
+                         + (f"{c['failed']} ({c['failed_s']:.0f})" if c["failed"] else "0")
+                         + " |")
         t = cost["timings"]
         if t.get("total_s"):
             lines += ["", f"Whole run (summary.json timings): {t['total_s']:.0f} s"
