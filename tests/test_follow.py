@@ -16,6 +16,17 @@ import pytest
 from femshell.path import indent, indenter_dofs, tangent_predictor
 from femshell.wrinkling import BranchFollower, axisymmetric_newton
 
+def _indented_to(tiny, delta, delta_next):
+    """Constraints at ``delta`` and ``delta_next`` and the axisymmetric equilibrium at ``delta``."""
+    model, constraints, x_p = tiny
+    dofs, s = indenter_dofs(model)
+    prescribed = constraints.with_prescribed(dofs, x_p[dofs])
+    cons, cons_next = (prescribed.with_values(dofs, x_p[dofs] - d * s[dofs])
+                       for d in (delta, delta_next))
+    x, _, _ = axisymmetric_newton(model, cons, tangent_predictor(model, cons, x_p))
+    return cons, cons_next, x
+
+
 def test_follower_below_onset_watches_and_agrees_with_damped_newton(tiny):
     model, constraints, x_p = tiny
     follower = BranchFollower(model, constraints, x_p)
@@ -44,10 +55,7 @@ def test_wrinkled_branch_predictor_is_the_tangent_one_from_the_checks_factorizat
     from femshell.linalg import factorization_count
 
     model, constraints, x_p = tiny
-    dofs, s = indenter_dofs(model)
-    prescribed = constraints.with_prescribed(dofs, x_p[dofs])
-    cons, cons_next = (prescribed.with_values(dofs, x_p[dofs] - d * s[dofs]) for d in (0.2, 0.3))
-    x, _, _ = axisymmetric_newton(model, cons, tangent_predictor(model, cons, x_p))
+    cons, cons_next, x = _indented_to(tiny, 0.2, 0.3)
     follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
     rec = follower._check(cons, x)
     assert rec["negative_eigenvalues"] == 0 and follower._tangent["x"] is x
@@ -70,10 +78,7 @@ def test_predictor_after_a_check_that_found_the_tangent_singular(tiny, monkeypat
     import femshell.wrinkling as wrinkling
 
     model, constraints, x_p = tiny
-    dofs, s = indenter_dofs(model)
-    prescribed = constraints.with_prescribed(dofs, x_p[dofs])
-    cons, cons_next = (prescribed.with_values(dofs, x_p[dofs] - d * s[dofs]) for d in (0.2, 0.3))
-    x, _, _ = axisymmetric_newton(model, cons, tangent_predictor(model, cons, x_p))
+    cons, cons_next, x = _indented_to(tiny, 0.2, 0.3)
 
     def singular(K, *args, **kwargs):
         raise np.linalg.LinAlgError("zero pivot (as PARDISO reports a singular tangent)")
