@@ -75,7 +75,8 @@ from .stability import lowest_eigenpairs, nearest_eigenpair
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
            "azimuthal_power", "wave_number", "mesh_rotation", "axisymmetry_defect", "imperfection",
            "switch_branch", "wrinkle_amplitude", "axisymmetric_newton", "BranchFollower",
-           "STABILITY_COLUMNS", "ASYMMETRY_TOL", "NEUTRAL_EIGENVALUE"]
+           "STABILITY_COLUMNS", "ASYMMETRY_TOL", "NEUTRAL_EIGENVALUE", "slide",
+           "SLIDE_MAX_ITERATIONS"]
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +88,14 @@ STABILITY_COLUMNS = ("negative_eigenvalues", "lowest_eigenvalue", "lowest_wave_n
 #: hoop-compressive band ``0.5 < ρ < 1.5`` (default cap, ``δ ≈ 3``); wider, since the spectrum
 #: is weighted by the field's amplitude on each ring.
 DEFAULT_RADII = np.linspace(0.2, 3.0, 57)
+
+#: Damped-Newton iterations one slide off a perturbed saddle may take in all
+#: (:func:`slide`): it goes on past ``[solver] max_iter`` in chunks of that many while each
+#: chunk still lowers the energy.  Measured at tau = 944 (1.30M dofs), delta = 3.3725: the
+#: slide from the m = 39 saddle ran its first 100 iterations at a residual of 5e-6 - 2e-4 while
+#: the energy kept falling (1.2e-6 below the saddle by iteration 91, 6e-8 per iteration and
+#: speeding up: the pattern reorganizing), and was abandoned there before this rule.
+SLIDE_MAX_ITERATIONS = 300
 
 
 # --------------------------------------------------------------------------------------------
@@ -918,6 +927,71 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
 # --------------------------------------------------------------------------------------------
 
 
+def slide(problem, y0, max_iter=100, max_total=None, **newton_options):
+    r"""Damped Newton from a perturbed saddle ``y0`` down to the nearby equilibrium, in chunks
+    of ``max_iter`` iterations, up to ``max_total`` (default :data:`SLIDE_MAX_ITERATIONS`).
+
+    A chunk that ends without convergence is continued from its last state when it still made
+    progress: over its second half the energy fell by more than its round-off
+    (``1e3 ε |E|`` per iteration) or the scaled residual halved.  A pattern that reorganizes
+    (wrinkles nucleating or gliding in) crawls along soft modes for hundreds of iterations at a
+    nearly constant residual while its energy steadily falls; the chunks let it, and stop it
+    once it only crawls at round-off.
+
+    Parameters
+    ----------
+    problem : femshell.model.EquilibriumProblem
+    y0 : ndarray, shape (m,)
+        The perturbed saddle (free unknowns).
+    max_iter : int, default 100
+        Iterations per chunk (``[solver] max_iter``).
+    max_total : int, optional
+    **newton_options
+        For :func:`femshell.newton.newton` (``rtol``, ...).
+
+    Returns
+    -------
+    femshell.newton.NewtonResult
+        ``iterations`` and ``history`` over all chunks.
+
+    Raises
+    ------
+    NewtonFailure
+        A chunk failed otherwise (line search), stopped progressing, or ``max_total`` was
+        reached; with the last state and the whole history.
+    """
+    max_total = SLIDE_MAX_ITERATIONS if max_total is None else int(max_total)
+    max_iter = max(1, min(int(max_iter), max_total))
+    y, done, history = np.asarray(y0, dtype=float), 0, []
+    while True:
+        chunk = min(max_iter, max_total - done)
+        try:
+            result = newton(problem, y, max_iter=chunk, **newton_options)
+        except NewtonFailure as err:
+            h = err.history
+            done += len(h) - 1
+            history += h if not history else h[1:]
+            half = h[(len(h) - 1) // 2:]
+            drop = half[0]["energy"] - half[-1]["energy"]
+            round_off = 1e3 * np.finfo(float).eps * max(1.0, abs(half[-1]["energy"]))
+            progress = (drop > round_off * (len(half) - 1)
+                        or half[-1]["residual"] <= 0.5 * half[0]["residual"])
+            if len(h) - 1 < chunk or done >= max_total or not progress:
+                why = ("" if len(h) - 1 < chunk else
+                       f"; {done} iterations in all" + ("" if progress else
+                                                         ", no progress in the last chunk"))
+                raise NewtonFailure(f"{err}{why}", err.state, history) from err
+            log.info("follow: slide not converged after %d iterations (residual %.2e) but the "
+                     "energy still falls (%.2e over the last %d): going on", done,
+                     h[-1]["residual"], drop, len(half) - 1)
+            y = err.state
+            continue
+        if done:
+            result.history = history + result.history[1:]
+            result.iterations += done
+        return result
+
+
 def _kick_seed(seed, delta, kick):
     """A reproducible seed per (scene seed, depth, kick): the same on a resumed run."""
     state = np.random.SeedSequence([int(seed), int(round(delta * 1e6)), int(kick)])
@@ -941,8 +1015,8 @@ class BranchFollower:
        stable step and this one; ``on_onset(onset)`` is called with the :class:`Onset`.
     4. **Saddles**: whenever a converged step has a negative eigenvalue, a fresh imperfection
        (:func:`imperfection`: the lowest eigenmode(s), or seeded noise; ``max |δW| =
-       amplitude · δ``) is added and damped Newton slides down to the nearby equilibrium, up to
-       ``max_kicks`` times; a state still unstable after that is kept and reported
+       amplitude · δ``) is added and damped Newton slides down to the nearby equilibrium
+       (:func:`slide`: past ``max_iter`` while the energy still falls), up to ``max_kicks`` times; a state still unstable after that is kept and reported
        (``minimum = False``).  So the first kick switches to the wrinkled branch, and later
        ones let the pattern change its wave number when the current one loses stability.
 
@@ -1106,7 +1180,7 @@ class BranchFollower:
 
     def _slide_options(self):
         """Newton options for sliding down from a perturbed saddle (soft modes: >= 100
-        iterations allowed)."""
+        iterations per chunk of :func:`slide`)."""
         options = dict(self.newton_options)
         options["max_iter"] = max(options.get("max_iter", 50), 100)
         return options
@@ -1200,7 +1274,7 @@ class BranchFollower:
                                     self.amplitude * max(delta, 1e-3),
                                     seed=_kick_seed(self.seed, delta, kicks), radii=self.radii)
             try:
-                result = newton(problem, cons.restrict(x_kept + dx), **options)
+                result = slide(problem, cons.restrict(x_kept + dx), **options)
             except NewtonFailure as err:
                 log.warning("follow: damped Newton from the perturbed saddle at delta %g did "
                             "not converge (%s); keeping the saddle", delta, err)

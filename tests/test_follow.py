@@ -12,9 +12,12 @@ import json
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
+from femshell import wrinkling
+from femshell.newton import NewtonFailure, newton
 from femshell.path import indent, indenter_dofs, tangent_predictor
-from femshell.wrinkling import BranchFollower, axisymmetric_newton
+from femshell.wrinkling import BranchFollower, axisymmetric_newton, slide
 
 def _indented_to(tiny, delta, delta_next):
     """Constraints at ``delta`` and ``delta_next`` and the axisymmetric equilibrium at ``delta``."""
@@ -129,6 +132,51 @@ def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_no
     indent(model, constraints, x_p, [0.5], initial_step=0.5, rtol=1e-11, max_iter=30,
            follower=Recording())
     assert seen == [30, 30, 30]           # a max_iter below the cap is the scene's own
+
+
+class _Quartic:
+    """``E(y) = Σ y⁴ / 4``: Newton's step is ``-y / 3``, so it converges only linearly (the
+    residual ``‖y³‖`` falls by ``(2/3)³`` per iteration): a slow slide with a steadily falling
+    energy."""
+
+    residual_scale = 1.0
+
+    def energy(self, y):
+        return 0.25 * float(np.sum(y ** 4))
+
+    def gradient(self, y):
+        return y ** 3
+
+    def hessian(self, y):
+        return sp.diags(3.0 * y ** 2).tocsr()
+
+
+def test_slide_goes_on_past_max_iter_while_the_energy_falls():
+    y0 = np.array([1.0, -0.8, 0.6])
+    with pytest.raises(NewtonFailure):            # one chunk of 5 is not enough
+        newton(_Quartic(), y0, max_iter=5)
+    result = slide(_Quartic(), y0, max_iter=5)
+    assert result.residual <= 1e-9
+    # ‖y0³‖ (8/27)^k <= 1e-9 first at k = 18 (‖y0³‖ = 1.144), three chunks of 5 and one of 3
+    k = int(np.ceil(np.log(np.linalg.norm(y0 ** 3) / 1e-9) / np.log(27 / 8)))
+    assert result.iterations == len(result.history) - 1 == k == 18
+    np.testing.assert_allclose(result.state, (2.0 / 3.0) ** k * y0, rtol=1e-12)
+    with pytest.raises(NewtonFailure, match="12 iterations in all") as failure:
+        slide(_Quartic(), y0, max_iter=5, max_total=12)
+    assert len(failure.value.history) == 13
+
+
+def test_slide_stops_when_a_chunk_made_no_progress(monkeypatch):
+    calls = []
+
+    def stuck(problem, y, max_iter, **options):   # energy and residual flat: a round-off crawl
+        calls.append(max_iter)
+        history = [dict(iteration=k, residual=1e-5, energy=-1.0) for k in range(max_iter + 1)]
+        raise NewtonFailure(f"newton: no convergence in {max_iter} iterations", y, history)
+    monkeypatch.setattr(wrinkling, "newton", stuck)
+    with pytest.raises(NewtonFailure, match="no progress in the last chunk"):
+        slide(None, np.zeros(3), max_iter=10)
+    assert calls == [10]
 
 
 def test_follower_rejects_unknown_imperfection(tiny):
