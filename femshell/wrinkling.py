@@ -94,7 +94,9 @@ DEFAULT_RADII = np.linspace(0.2, 3.0, 57)
 #: chunk still lowers the energy.  Measured at tau = 944 (1.30M dofs), delta = 3.3725: the
 #: slide from the m = 39 saddle ran its first 100 iterations at a residual of 5e-6 - 2e-4 while
 #: the energy kept falling (1.2e-6 below the saddle by iteration 91, 6e-8 per iteration and
-#: speeding up: the pattern reorganizing), and was abandoned there before this rule.
+#: speeding up: the pattern reorganizing), and was abandoned there before this rule; with it
+#: the slide went on (energy 2.8e-7 and 1.8e-6 lower over the second halves of the first two
+#: chunks) and stopped at iteration 224, residual 4.7e-9, on a minimum 2.3e-5 below the saddle.
 SLIDE_MAX_ITERATIONS = 300
 
 
@@ -1016,8 +1018,8 @@ class BranchFollower:
     4. **Saddles**: whenever a converged step has a negative eigenvalue, a fresh imperfection
        (:func:`imperfection`: the lowest eigenmode(s), or seeded noise; ``max |δW| =
        amplitude · δ``) is added and damped Newton slides down to the nearby equilibrium
-       (:func:`slide`: past ``max_iter`` while the energy still falls), up to ``max_kicks`` times; a state still unstable after that is kept and reported
-       (``minimum = False``).  So the first kick switches to the wrinkled branch, and later
+       (:func:`slide`: past ``max_iter`` while the energy still falls), up to ``max_kicks``
+       times; a state still unstable after that is kept and reported (``minimum = False``).  So the first kick switches to the wrinkled branch, and later
        ones let the pattern change its wave number when the current one loses stability.
 
     Parameters
