@@ -61,9 +61,13 @@ import scipy.sparse.linalg as spla
 
 from .linalg import EquilibratedFactor, equilibrated, shared_solver
 
-__all__ = ["NewtonFailure", "NewtonResult", "newton"]
+__all__ = ["NewtonFailure", "NewtonResult", "newton", "ENERGY_ROUND_OFF"]
 
 log = logging.getLogger(__name__)
+
+#: Relative round-off of the energy (times ``max(1, |E|)``): changes below it are flat to the
+#: line search and to the stagnation stop (and to :func:`femshell.wrinkling.slide`'s progress test).
+ENERGY_ROUND_OFF = 1e3 * np.finfo(float).eps
 
 
 @dataclass
@@ -234,7 +238,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     res = np.linalg.norm(g) / ref
     history = []
     mu, step, t0 = 0.0, 0.0, time.perf_counter()
-    flat_tol = 1e3 * np.finfo(float).eps      # relative energy round-off (line search, stop)
+    flat_tol = ENERGY_ROUND_OFF               # relative energy round-off (line search, stop)
     stagnated, flat_steps = False, 0
     solver = shared_solver(symmetric=True, n=y.size)   # one symbolic analysis per problem size
     if reuse is None:

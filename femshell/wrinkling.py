@@ -68,7 +68,7 @@ import numpy as np
 
 from .linalg import factorize
 from .model import EquilibriumProblem
-from .newton import NewtonFailure, newton
+from .newton import ENERGY_ROUND_OFF, NewtonFailure, newton
 from .path import indent, indenter_dofs
 from .stability import lowest_eigenpairs, nearest_eigenpair
 
@@ -975,14 +975,15 @@ def slide(problem, y0, max_iter=100, max_total=None, **newton_options):
             history += h if not history else h[1:]
             half = h[(len(h) - 1) // 2:]
             drop = half[0]["energy"] - half[-1]["energy"]
-            round_off = 1e3 * np.finfo(float).eps * max(1.0, abs(half[-1]["energy"]))
+            if len(h) - 1 < chunk:       # failed otherwise (line search): not a cut chunk
+                raise NewtonFailure(str(err), err.state, history) from err
+            round_off = ENERGY_ROUND_OFF * max(1.0, abs(half[-1]["energy"]))
             progress = (drop > round_off * (len(half) - 1)
                         or half[-1]["residual"] <= 0.5 * half[0]["residual"])
-            if len(h) - 1 < chunk or done >= max_total or not progress:
-                why = ("" if len(h) - 1 < chunk else
-                       f"; {done} iterations in all" + ("" if progress else
-                                                         ", no progress in the last chunk"))
-                raise NewtonFailure(f"{err}{why}", err.state, history) from err
+            if done >= max_total or not progress:
+                why = "" if progress else ", no progress in the last chunk"
+                raise NewtonFailure(f"{err}; {done} iterations in all{why}", err.state,
+                                    history) from err
             log.info("follow: slide not converged after %d iterations (residual %.2e) but the "
                      "energy still falls (%.2e over the last %d): going on", done,
                      h[-1]["residual"], drop, len(half) - 1)

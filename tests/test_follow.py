@@ -19,6 +19,7 @@ from femshell.newton import NewtonFailure, newton
 from femshell.path import indent, indenter_dofs, tangent_predictor
 from femshell.wrinkling import BranchFollower, axisymmetric_newton, slide
 
+
 def _indented_to(tiny, delta, delta_next):
     """Constraints at ``delta`` and ``delta_next`` and the axisymmetric equilibrium at ``delta``."""
     model, constraints, x_p = tiny
@@ -78,8 +79,6 @@ def test_predictor_after_a_check_that_found_the_tangent_singular(tiny, monkeypat
     # for the factorization it did not keep (KeyError, the run stopped).  Now the check keeps
     # the tangent without a factor and the predictor factorizes (shifted where needed) itself:
     # the same tangent predictor as from scratch.
-    import femshell.wrinkling as wrinkling
-
     model, constraints, x_p = tiny
     cons, cons_next, x = _indented_to(tiny, 0.2, 0.3)
 
@@ -102,7 +101,6 @@ def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_no
     # 40 Newton iterations (a step that had not converged by 40 did not by 100 either), the
     # retry from the same converged state gets the scene's max_iter, the next step is capped
     # again; without a follower (damped Newton sliding off a saddle by itself) nothing changes.
-    from femshell.newton import NewtonFailure
     from femshell.path import STEP_MAX_ITERATIONS
 
     model, constraints, x_p = tiny

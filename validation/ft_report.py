@@ -149,8 +149,9 @@ def path_cost(run) -> dict:
     Returns ``dict(rows=[...], total={...}, timings=summary["timings"])``; each row has
     ``stretch`` (text), ``steps``, ``newton``, ``factorizations`` (None if not recorded),
     ``wall_s``, ``max_step_s``, ``kicks``, ``failed`` and ``failed_s`` (failed attempts, halved
-    and retried, and their wall time: not in ``wall_s``; recorded since 2026-12-18).  Bisection points are part of the step that found
-    the onset (``femshell run`` books them there), so they are not counted separately.
+    and retried, and their wall time: not in ``wall_s``; recorded since 2026-12-18).  Bisection
+    points are part of the step that found the onset (``femshell run`` books them there), so they
+    are not counted separately.
     """
     def row(stretch, steps):
         fact = [_float(r.get("factorizations")) for r in steps]
