@@ -69,7 +69,7 @@ import numpy as np
 from .linalg import factorize
 from .model import EquilibriumProblem
 from .newton import ENERGY_ROUND_OFF, NewtonFailure, newton
-from .path import indent, indenter_dofs
+from .path import STEP_MAX_ITERATIONS, indent, indenter_dofs
 from .stability import lowest_eigenpairs, nearest_eigenpair
 
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
@@ -1020,8 +1020,11 @@ class BranchFollower:
        (:func:`imperfection`: the lowest eigenmode(s), or seeded noise; ``max |δW| =
        amplitude · δ``) is added and damped Newton slides down to the nearby equilibrium
        (:func:`slide`: past ``max_iter`` while the energy still falls), up to ``max_kicks``
-       times; a state still unstable after that is kept and reported (``minimum = False``).  So the first kick switches to the wrinkled branch, and later
-       ones let the pattern change its wave number when the current one loses stability.
+       times; a state still unstable after that is kept and reported (``minimum = False``).
+       So the first kick switches to the wrinkled branch, and later ones let the pattern change
+       its wave number when the current one loses stability.
+    5. **Steps through a reorganization**: past the switch, a step's retry from the same state
+       (after the capped first attempt failed) is a :func:`slide` too (see :meth:`solve`).
 
     Parameters
     ----------
@@ -1129,7 +1132,16 @@ class BranchFollower:
 
     def solve(self, cons, guess, **newton_options):
         """``(x, iterations, residual, energy)`` of the step: plain Newton while on the
-        axisymmetric branch (damped Newton if it fails), damped Newton past the switch."""
+        axisymmetric branch (damped Newton if it fails), damped Newton past the switch.
+
+        Past the switch, a retry from the same state (``max_iter`` above the first attempt's
+        :data:`femshell.path.STEP_MAX_ITERATIONS`) is a :func:`slide`: it goes on past
+        ``max_iter`` while the energy still falls.  Measured on paper-tau188-d33 past
+        ``δ = 23.2``: both retries (to 23.268 and 23.257) ran out of their 100 iterations with
+        the energy still falling (2.9e-3 and 6.6e-3 over the second half, faster at the end,
+        the residual at 1e-2: the pattern reorganizing through a tangent that turned indefinite
+        on the way), so the path halved the step again and again and crawled (0.38 -> 0.008):
+        a shorter step does not remove the secondary bifurcation."""
         problem = EquilibriumProblem(self.model, cons)
         if self.axisymmetric:
             try:
@@ -1145,7 +1157,10 @@ class BranchFollower:
             else:
                 self._plain_failures = 0
                 return x, iterations, residual, problem.energy(cons.restrict(x))
-        result = newton(problem, cons.restrict(guess), **newton_options)
+        if newton_options.get("max_iter", 50) > STEP_MAX_ITERATIONS:
+            result = slide(problem, cons.restrict(guess), **newton_options)
+        else:
+            result = newton(problem, cons.restrict(guess), **newton_options)
         return cons.expand(result.state), result.iterations, result.residual, result.energy
 
     # -- after each converged step -----------------------------------------------------------

@@ -132,6 +132,28 @@ def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_no
     assert seen == [30, 30, 30]           # a max_iter below the cap is the scene's own
 
 
+def test_a_retry_past_the_switch_slides_and_a_first_attempt_does_not(tiny, monkeypatch):
+    # BranchFollower.solve: past the switch, an attempt with max_iter above the first attempt's
+    # cap (a retry from the same state) is a slide, which may go on past max_iter while the
+    # energy falls; the capped first attempt stays plain damped Newton (it fails, the step halves).
+    model, constraints, x_p = tiny
+    follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
+    _, cons, x = _indented_to(tiny, 0.25, 0.5)
+    calls = []
+
+    def recording(name, function):
+        return lambda *a, **o: calls.append((name, o["max_iter"])) or function(*a, **o)
+
+    monkeypatch.setattr(wrinkling, "slide", recording("slide", slide))
+    monkeypatch.setattr(wrinkling, "newton", recording("newton", newton))
+    for max_iter in (wrinkling.STEP_MAX_ITERATIONS, 100):
+        _, _, residual, _ = follower.solve(cons, x, rtol=1e-11, max_iter=max_iter)
+        assert residual <= 1e-11
+    assert calls[0] == ("newton", 40)
+    assert calls[1] == ("slide", 100)      # (its chunks call newton after it)
+    assert [c for c in calls[2:] if c[0] == "slide"] == []
+
+
 class _Quartic:
     """``E(y) = Σ y⁴ / 4``: Newton's step is ``-y / 3``, so it converges only linearly (the
     residual ``‖y³‖`` falls by ``(2/3)³`` per iteration): a slow slide with a steadily falling
