@@ -1141,7 +1141,9 @@ class BranchFollower:
         the energy still falling (2.9e-3 and 6.6e-3 over the second half, faster at the end,
         the residual at 1e-2: the pattern reorganizing through a tangent that turned indefinite
         on the way), so the path halved the step again and again and crawled (0.38 -> 0.008):
-        a shorter step does not remove the secondary bifurcation."""
+        a shorter step does not remove the secondary bifurcation.  With the slide the retry to
+        23.257 took 247 iterations to a minimum (residual 4.2e-12) and the next steps 1-3 each;
+        the one at 28.12 still had not converged after 300 (the step is then halved)."""
         problem = EquilibriumProblem(self.model, cons)
         if self.axisymmetric:
             try:
