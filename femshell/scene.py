@@ -255,7 +255,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                    "||R||/||F_pressure||", lo=1e-14, hi=1e-3),
         "max_iter": Key("int", "-", 40, "[1, 1000]",
                         "Newton iterations per step (with [wrinkling] follow: a step's first "
-                        "attempt stops at 40, its retries and the slides off saddles get this)",
+                        "attempt stops at 40; its retries past the switch and the slides off "
+                        "saddles go on in chunks of this while the energy falls, up to 300)",
                         lo=1, hi=1000),
         "pressure_steps": Key("int", "-", 2, "[1, 1000]", "load steps of the pressure ramp",
                               lo=1, hi=1000),
