@@ -95,6 +95,21 @@ class NewtonResult:
     history: list = field(default_factory=list)
     factorizations: int = 0
 
+    def settled(self, tolerance):
+        """Iterations after which the scaled residual stayed at or below ``tolerance`` (e.g.
+        ``rtol_stagnation``) to the end; ``iterations`` if it ended above it or there is no
+        history.  For a solve stopped on round-off stagnation this is what the step cost: the
+        iterations after it only wandered at the residual's round-off floor (measured at
+        tau = 944, 1.30M dofs, delta = 3.83: the residual 8.9e-8 after iteration 1, then seven
+        more between 2e-7 and 8e-7 before the stagnation stop)."""
+        residuals = [h["residual"] for h in self.history]
+        if not residuals or not residuals[-1] <= tolerance:
+            return self.iterations
+        k = len(residuals) - 1
+        while k > 0 and residuals[k - 1] <= tolerance:
+            k -= 1
+        return k
+
 
 class NewtonFailure(RuntimeError):
     """Newton did not converge; carries the last ``state`` and the ``history``."""

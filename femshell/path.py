@@ -233,7 +233,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     state), predicts the new state by the secant through the last two converged states, and solves
     by damped Newton.  The step grows by 1.5x after a fast convergence (at most
     :data:`FAST_ITERATIONS` Newton iterations), shrinks by 0.7x after a slow one (> 10), and halves
-    on a failure; below ``min_step`` the path stops with :class:`PathFailure`.  With a
+    on a failure (a step stopped on round-off stagnation counts the iterations until its residual
+    stayed below ``rtol_stagnation``, :meth:`femshell.newton.NewtonResult.settled`); below ``min_step`` the path stops with :class:`PathFailure`.  With a
     ``follower``, a step's first attempt stops after :data:`STEP_MAX_ITERATIONS` iterations and
     the retries from the same state get ``max_iter``.  Each target depth is landed on exactly.
 
@@ -258,8 +259,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         ``wall_s`` -- the converged attempt's -- leaves out).
     follower : object, optional
         Follows the path past instabilities (:class:`femshell.wrinkling.BranchFollower`): its
-        ``solve(cons, guess, **newton_options)`` returns ``(x, iterations, residual, energy)``
-        for each step (instead of damped Newton), and ``after_step(cons, delta, x)`` returns
+        ``solve(cons, guess, **newton_options)`` returns ``(x, iterations, residual, energy,
+        settled)`` for each step (``settled``: :meth:`femshell.newton.NewtonResult.settled`) (instead of damped Newton), and ``after_step(cons, delta, x)`` returns
         the state to keep -- ``x`` itself, or the minimum reached from it after perturbing a
         saddle -- and the columns it adds to the record (its ``energy`` and
         ``extra_iterations`` update the step's).  After a perturbed step the next predictor is
@@ -318,8 +319,10 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
                                 **newton_options)
                 x_new, iterations = cons.expand(result.state), result.iterations
                 residual, energy = result.residual, result.energy
+                settled = result.settled(newton_options.get("rtol_stagnation", 1e-6))
             else:
-                x_new, iterations, residual, energy = follower.solve(cons, guess, **options)
+                x_new, iterations, residual, energy, settled = follower.solve(cons, guess,
+                                                                              **options)
         except NewtonFailure as err:
             failed, failed_s = failed + 1, failed_s + time.perf_counter() - t0
             if options is not newton_options:
@@ -353,8 +356,10 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         if failed:                     # their time is not in wall_s (the converged attempt's)
             record.update(failed_attempts=failed, failed_wall_s=failed_s)
             failed, failed_s = 0, 0.0
-        grown = iterations <= FAST_ITERATIONS
-        slow = iterations > 10
+        # a step stopped on round-off stagnation is timed by the iterations it took to get there
+        cost = iterations if residual <= newton_options.get("rtol", 1e-9) else settled
+        grown = cost <= FAST_ITERATIONS
+        slow = cost > 10
         taken = d_new - delta
         next_step = min(max_step, 1.5 * taken) if grown else (0.7 * taken if slow else taken)
         step = max(next_step if d_new != target else max(step, next_step), min_step)

@@ -1087,6 +1087,7 @@ class BranchFollower:
         self._plain_failures = 0
         self._normal_form = None      # set by the switch at the onset, for the next predictor
         self._tangent = {}            # the last check's factorization (see _neutral)
+        self._carried = None          # a retry slide's last state, for the halved retry
 
     # -- the step's predictor and solve ------------------------------------------------------
 
@@ -1113,6 +1114,11 @@ class BranchFollower:
           Newton iterations from the secant, 4 from the tangent (0.5 -> 1: 4 and 4).
         """
         kept, self._tangent = self._tangent, {}
+        carried, self._carried = self._carried, None
+        if carried is not None:
+            log.info("follow: the halved retry to delta %.6g starts where the failed retry's "
+                     "slide ended", delta_new)
+            return carried
         form = self._normal_form
         if form is not None and delta != form["delta_s"]:   # the path has moved on
             form = self._normal_form = None
@@ -1131,8 +1137,9 @@ class BranchFollower:
                                  neutral=not self.axisymmetric)
 
     def solve(self, cons, guess, **newton_options):
-        """``(x, iterations, residual, energy)`` of the step: plain Newton while on the
-        axisymmetric branch (damped Newton if it fails), damped Newton past the switch.
+        """``(x, iterations, residual, energy, settled)`` of the step (``settled``:
+        :meth:`femshell.newton.NewtonResult.settled` at ``rtol_stagnation``): plain Newton while
+        on the axisymmetric branch (damped Newton if it fails), damped Newton past the switch.
 
         Past the switch, a retry from the same state (``max_iter`` above the first attempt's
         :data:`femshell.path.STEP_MAX_ITERATIONS`) is a :func:`slide`: it goes on past
@@ -1143,7 +1150,12 @@ class BranchFollower:
         on the way), so the path halved the step again and again and crawled (0.38 -> 0.008):
         a shorter step does not remove the secondary bifurcation.  With the slide the retry to
         23.257 took 247 iterations to a minimum (residual 4.2e-12) and the next steps 1-3 each;
-        the one at 28.12 still had not converged after 300 (the step is then halved)."""
+        the one at 28.12 still had not converged after 300 (the step is then halved).
+
+        A retry slide that used up all :data:`SLIDE_MAX_ITERATIONS` and left the energy below
+        its start's is not thrown away: its last state is the :meth:`predict`-ion of the halved
+        retry, which slides on from there (the pattern's reorganization goes on at the shallower
+        depth; without it the 300 iterations at 28.12 were lost)."""
         problem = EquilibriumProblem(self.model, cons)
         if self.axisymmetric:
             try:
@@ -1158,12 +1170,20 @@ class BranchFollower:
                 log.info("follow: plain Newton failed again (%s); damped Newton", err)
             else:
                 self._plain_failures = 0
-                return x, iterations, residual, problem.energy(cons.restrict(x))
+                return x, iterations, residual, problem.energy(cons.restrict(x)), iterations
         if newton_options.get("max_iter", 50) > STEP_MAX_ITERATIONS:
-            result = slide(problem, cons.restrict(guess), **newton_options)
+            try:
+                result = slide(problem, cons.restrict(guess), **newton_options)
+            except NewtonFailure as err:
+                h = err.history
+                if len(h) - 1 >= SLIDE_MAX_ITERATIONS and h[-1]["energy"] < h[0]["energy"]:
+                    self._carried = cons.expand(err.state)
+                raise
         else:
             result = newton(problem, cons.restrict(guess), **newton_options)
-        return cons.expand(result.state), result.iterations, result.residual, result.energy
+        settled = result.settled(newton_options.get("rtol_stagnation", 1e-6))
+        return (cons.expand(result.state), result.iterations, result.residual, result.energy,
+                settled)
 
     # -- after each converged step -----------------------------------------------------------
 

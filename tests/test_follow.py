@@ -147,11 +147,57 @@ def test_a_retry_past_the_switch_slides_and_a_first_attempt_does_not(tiny, monke
     monkeypatch.setattr(wrinkling, "slide", recording("slide", slide))
     monkeypatch.setattr(wrinkling, "newton", recording("newton", newton))
     for max_iter in (wrinkling.STEP_MAX_ITERATIONS, 100):
-        _, _, residual, _ = follower.solve(cons, x, rtol=1e-11, max_iter=max_iter)
+        _, _, residual, _, _ = follower.solve(cons, x, rtol=1e-11, max_iter=max_iter)
         assert residual <= 1e-11
     assert calls[0] == ("newton", 40)
     assert calls[1] == ("slide", 100)      # (its chunks call newton after it)
     assert [c for c in calls[2:] if c[0] == "slide"] == []
+
+
+def test_a_failed_retry_slide_hands_its_last_state_to_the_halved_retry(tiny, monkeypatch):
+    # BranchFollower.solve/predict: a retry slide that used up SLIDE_MAX_ITERATIONS with the
+    # energy below its start's leaves its last state as the next predictor (the halved retry
+    # slides on from it); a capped first attempt's failure leaves nothing.
+    model, constraints, x_p = tiny
+    follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
+    _, cons, x = _indented_to(tiny, 0.25, 0.5)
+    problem = wrinkling.EquilibriumProblem(model, cons)
+    with pytest.raises(NewtonFailure):       # max_iter <= 40: a first attempt, plain Newton
+        follower.solve(cons, x, rtol=1e-14, max_iter=1)
+    assert follower.predict(0.375, 0.25, x, cons) is None
+    monkeypatch.setattr(wrinkling, "SLIDE_MAX_ITERATIONS", 2)
+    with pytest.raises(NewtonFailure, match="2 iterations in all") as failure:
+        follower.solve(cons, x, rtol=1e-14, max_iter=100)
+    carried = follower.predict(0.375, 0.25, x, cons)
+    np.testing.assert_array_equal(carried, cons.expand(failure.value.state))
+    # the slide's two damped Newton iterations lowered the energy from the guess
+    assert problem.energy(cons.restrict(carried)) < problem.energy(cons.restrict(x))
+    assert follower.predict(0.375, 0.25, x, cons) is None     # handed over once
+
+
+@pytest.mark.parametrize("residual, settled, grown", [(1e-7, 1, True), (1e-7, 12, False),
+                                                      (1e-12, 1, False)])
+def test_a_step_stopped_on_stagnation_is_timed_by_its_settled_iterations(tiny, residual,
+                                                                          settled, grown):
+    # femshell.path.indent's step rule: a step whose Newton stopped on round-off stagnation
+    # (residual above rtol) counts the iterations until its residual stayed below
+    # rtol_stagnation (tau = 944: 1 of 8); a step converged to rtol counts all of them.
+    model, constraints, x_p = tiny
+    inner = BranchFollower(model, constraints, x_p)
+
+    class Reporting:
+        def solve(self, cons, guess, **options):
+            x, _, _, energy, _ = inner.solve(cons, guess, **options)
+            return x, 12, residual, energy, settled
+
+        def after_step(self, cons, delta, x):
+            return inner.after_step(cons, delta, x)
+
+    records = []
+    indent(model, constraints, x_p, [1.0], initial_step=0.25, rtol=1e-11, follower=Reporting(),
+           on_step=lambda r, x: records.append(r))
+    assert records[0]["delta"] == 0.25
+    assert records[0]["next_step"] == pytest.approx(0.375 if grown else 0.175)
 
 
 class _Quartic:

@@ -8,7 +8,7 @@ import scipy.sparse as sp
 from skfem import MeshTri
 
 from femshell.model import EquilibriumProblem, ShellModel
-from femshell.newton import NewtonFailure, newton
+from femshell.newton import NewtonFailure, NewtonResult, newton
 
 
 @pytest.fixture(scope="module")
@@ -238,3 +238,17 @@ def test_newton_stops_at_energy_round_off_stagnation():
     # a residual above rtol_stagnation is never accepted this way
     with pytest.raises(NewtonFailure):
         newton(problem, np.array([3.0]), rtol=1e-14, rtol_stagnation=1e-13, max_iter=1)
+
+
+@pytest.mark.parametrize("residuals, settled", [
+    ([1e-2, 8.9e-8, 4.7e-7, 2.2e-7, 2.0e-7], 1),     # the tau = 944 steps: settled after one
+    ([1e-2, 5e-7, 2e-6, 3e-7, 2.5e-7], 3),           # back above it once: from the last entry
+    ([1e-2, 1e-4, 1e-8, 2e-6], 3),                   # ended above it: all the iterations
+    ([5e-7, 4e-7], 0),
+])
+def test_settled_counts_the_iterations_until_the_residual_stayed_below(residuals, settled):
+    history = [dict(iteration=k, residual=r, energy=0.0) for k, r in enumerate(residuals)]
+    result = NewtonResult(state=np.zeros(1), iterations=len(residuals) - 1,
+                          residual=residuals[-1], energy=0.0, history=history)
+    assert result.settled(1e-6) == settled
+    assert NewtonResult(state=np.zeros(1), iterations=4, residual=0.0, energy=0.0).settled(1e-6) == 4
