@@ -259,8 +259,10 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         ``wall_s`` -- the converged attempt's -- leaves out).
     follower : object, optional
         Follows the path past instabilities (:class:`femshell.wrinkling.BranchFollower`): its
-        ``solve(cons, guess, **newton_options)`` returns ``(x, iterations, residual, energy,
-        settled)`` for each step (``settled``: :meth:`femshell.newton.NewtonResult.settled`) (instead of damped Newton), and ``after_step(cons, delta, x)`` returns
+        ``solve(cons, guess, retry=False, **newton_options)`` returns ``(x, iterations,
+        residual, energy, settled)`` for each step (``retry``: the attempt is a retry from the
+        same state after a capped first attempt failed; ``settled``:
+        :meth:`femshell.newton.NewtonResult.settled`) (instead of damped Newton), and ``after_step(cons, delta, x)`` returns
         the state to keep -- ``x`` itself, or the minimum reached from it after perturbing a
         saddle -- and the columns it adds to the record (its ``energy`` and
         ``extra_iterations`` update the step's).  After a perturbed step the next predictor is
@@ -311,7 +313,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
             guess = x + (x - prev[1]) * (d_new - delta) / (delta - prev[0])
         t0 = time.perf_counter()
         options = newton_options
-        if capped and retry_from != delta:
+        retry = capped and retry_from == delta   # the same state again, after a capped failure
+        if capped and not retry:
             options = dict(newton_options, max_iter=STEP_MAX_ITERATIONS)
         try:
             if follower is None:
@@ -321,8 +324,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
                 residual, energy = result.residual, result.energy
                 settled = result.settled(newton_options.get("rtol_stagnation", 1e-6))
             else:
-                x_new, iterations, residual, energy, settled = follower.solve(cons, guess,
-                                                                              **options)
+                x_new, iterations, residual, energy, settled = follower.solve(
+                    cons, guess, retry=retry, **options)
         except NewtonFailure as err:
             failed, failed_s = failed + 1, failed_s + time.perf_counter() - t0
             if options is not newton_options:

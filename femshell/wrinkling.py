@@ -69,7 +69,7 @@ import numpy as np
 from .linalg import factorize
 from .model import EquilibriumProblem
 from .newton import ENERGY_ROUND_OFF, NewtonFailure, newton
-from .path import STEP_MAX_ITERATIONS, indent, indenter_dofs
+from .path import indent, indenter_dofs
 from .stability import lowest_eigenpairs, nearest_eigenpair
 
 __all__ = ["Onset", "OnsetNotFound", "OnsetMonitor", "find_onset", "locate_onset",
@@ -1136,14 +1136,14 @@ class BranchFollower:
                                  tangent=(kept["tangent"], kept["K"], kept["factor"]),
                                  neutral=not self.axisymmetric)
 
-    def solve(self, cons, guess, **newton_options):
+    def solve(self, cons, guess, retry=False, **newton_options):
         """``(x, iterations, residual, energy, settled)`` of the step (``settled``:
         :meth:`femshell.newton.NewtonResult.settled` at ``rtol_stagnation``): plain Newton while
         on the axisymmetric branch (damped Newton if it fails), damped Newton past the switch.
 
-        Past the switch, a retry from the same state (``max_iter`` above the first attempt's
-        :data:`femshell.path.STEP_MAX_ITERATIONS`) is a :func:`slide`: it goes on past
-        ``max_iter`` while the energy still falls.  Measured on paper-tau188-d33 past
+        Past the switch, a ``retry`` (from the same state, after the first attempt failed within
+        :data:`femshell.path.STEP_MAX_ITERATIONS`; :func:`femshell.path.indent` says so) is a
+        :func:`slide`: it goes on past ``max_iter`` while the energy still falls.  Measured on paper-tau188-d33 past
         ``δ = 23.2``: both retries (to 23.268 and 23.257) ran out of their 100 iterations with
         the energy still falling (2.9e-3 and 6.6e-3 over the second half, faster at the end,
         the residual at 1e-2: the pattern reorganizing through a tangent that turned indefinite
@@ -1171,7 +1171,7 @@ class BranchFollower:
             else:
                 self._plain_failures = 0
                 return x, iterations, residual, problem.energy(cons.restrict(x)), iterations
-        if newton_options.get("max_iter", 50) > STEP_MAX_ITERATIONS:
+        if retry:
             try:
                 result = slide(problem, cons.restrict(guess), **newton_options)
             except NewtonFailure as err:

@@ -109,7 +109,7 @@ def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_no
 
     class Recording:
         def solve(self, cons, guess, **options):
-            seen.append(options["max_iter"])
+            seen.append((options["max_iter"], options["retry"]))
             if len(seen) == 1:
                 raise NewtonFailure("as if not converged within the cap", guess, [])
             return inner.solve(cons, guess, **options)
@@ -121,7 +121,8 @@ def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_no
     saved = indent(model, constraints, x_p, [0.5], initial_step=0.5, rtol=1e-11, max_iter=100,
                    follower=Recording(), on_step=lambda r, x: records.append(r))
     assert STEP_MAX_ITERATIONS == 40
-    assert seen == [40, 100, 40]          # 0 -> 0.5 capped, fails; 0 -> 0.25 full; 0.25 -> 0.5
+    # 0 -> 0.5 capped, fails; 0 -> 0.25 full, a retry; 0.25 -> 0.5 capped again
+    assert seen == [(40, False), (100, True), (40, False)]
     assert saved[-1][0]["delta"] == 0.5
     # the failed attempt is booked on the step that converged after it, not in its wall_s
     assert records[0]["failed_attempts"] == 1 and records[0]["failed_wall_s"] >= 0.0
@@ -129,13 +130,13 @@ def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_no
     seen.clear()
     indent(model, constraints, x_p, [0.5], initial_step=0.5, rtol=1e-11, max_iter=30,
            follower=Recording())
-    assert seen == [30, 30, 30]           # a max_iter below the cap is the scene's own
+    assert seen == [(30, False)] * 3      # a max_iter below the cap is the scene's own
 
 
 def test_a_retry_past_the_switch_slides_and_a_first_attempt_does_not(tiny, monkeypatch):
-    # BranchFollower.solve: past the switch, an attempt with max_iter above the first attempt's
-    # cap (a retry from the same state) is a slide, which may go on past max_iter while the
-    # energy falls; the capped first attempt stays plain damped Newton (it fails, the step halves).
+    # BranchFollower.solve: past the switch, a retry (from the same state, after a capped first
+    # attempt failed: path.indent says retry=True) is a slide, which may go on past max_iter while
+    # the energy falls; a first attempt stays plain damped Newton (it fails, the step halves).
     model, constraints, x_p = tiny
     follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
     _, cons, x = _indented_to(tiny, 0.25, 0.5)
@@ -146,8 +147,9 @@ def test_a_retry_past_the_switch_slides_and_a_first_attempt_does_not(tiny, monke
 
     monkeypatch.setattr(wrinkling, "slide", recording("slide", slide))
     monkeypatch.setattr(wrinkling, "newton", recording("newton", newton))
-    for max_iter in (wrinkling.STEP_MAX_ITERATIONS, 100):
-        _, _, residual, _, _ = follower.solve(cons, x, rtol=1e-11, max_iter=max_iter)
+    for retry, max_iter in ((False, 40), (True, 100)):
+        _, _, residual, _, _ = follower.solve(cons, x, retry=retry, rtol=1e-11,
+                                              max_iter=max_iter)
         assert residual <= 1e-11
     assert calls[0] == ("newton", 40)
     assert calls[1] == ("slide", 100)      # (its chunks call newton after it)
@@ -162,12 +164,12 @@ def test_a_failed_retry_slide_hands_its_last_state_to_the_halved_retry(tiny, mon
     follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
     _, cons, x = _indented_to(tiny, 0.25, 0.5)
     problem = wrinkling.EquilibriumProblem(model, cons)
-    with pytest.raises(NewtonFailure):       # max_iter <= 40: a first attempt, plain Newton
+    with pytest.raises(NewtonFailure):       # a first attempt: plain damped Newton
         follower.solve(cons, x, rtol=1e-14, max_iter=1)
     assert follower.predict(0.375, 0.25, x, cons) is None
     monkeypatch.setattr(wrinkling, "SLIDE_MAX_ITERATIONS", 2)
     with pytest.raises(NewtonFailure, match="2 iterations in all") as failure:
-        follower.solve(cons, x, rtol=1e-14, max_iter=100)
+        follower.solve(cons, x, retry=True, rtol=1e-14, max_iter=100)
     carried = follower.predict(0.375, 0.25, x, cons)
     np.testing.assert_array_equal(carried, cons.expand(failure.value.state))
     # the slide's two damped Newton iterations lowered the energy from the guess
