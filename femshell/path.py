@@ -229,14 +229,15 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
            follower=None, **newton_options):
     r"""Indent the pressurized cap by ``δ`` in adaptive steps, saving the states at ``depths``.
 
-    Each step prescribes the indenter's ``W`` values ``x_p - δ s`` (``x_p`` the pressurized
-    state), predicts the new state by the secant through the last two converged states, and solves
-    by damped Newton.  The step grows by 1.5x after a fast convergence (at most
-    :data:`FAST_ITERATIONS` Newton iterations), shrinks by 0.7x after a slow one (> 10), and halves
-    on a failure (a step stopped on round-off stagnation counts the iterations until its residual
-    stayed below ``rtol_stagnation``, :meth:`femshell.newton.NewtonResult.settled`); below ``min_step`` the path stops with :class:`PathFailure`.  With a
-    ``follower``, a step's first attempt stops after :data:`STEP_MAX_ITERATIONS` iterations and
-    the retries from the same state get ``max_iter``.  Each target depth is landed on exactly.
+    Each step prescribes the indenter's ``W`` values ``x_p - δ s`` (``x_p`` the pressurized state),
+    predicts the new state by the secant through the last two converged states, and solves by damped
+    Newton. The step grows by 1.5x after a fast convergence (at most :data:`FAST_ITERATIONS` Newton
+    iterations), shrinks by 0.7x after a slow one (> 10), and halves on a failure (a step stopped on
+    round-off stagnation counts the iterations until its residual stayed below ``rtol_stagnation``,
+    :meth:`femshell.newton.NewtonResult.settled`); below ``min_step`` the path stops with
+    :class:`PathFailure`. With a ``follower``, a step's first attempt stops after
+    :data:`STEP_MAX_ITERATIONS` iterations and the retries from the same state get ``max_iter``.
+    Each target depth is landed on exactly.
 
     Parameters
     ----------
@@ -259,16 +260,15 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         ``wall_s`` -- the converged attempt's -- leaves out).
     follower : object, optional
         Follows the path past instabilities (:class:`femshell.wrinkling.BranchFollower`): its
-        ``solve(cons, guess, retry=False, **newton_options)`` returns ``(x, iterations,
-        residual, energy, settled)`` for each step (``retry``: the attempt is a retry from the
-        same state after a capped first attempt failed; ``settled``:
-        :meth:`femshell.newton.NewtonResult.settled`) (instead of damped Newton), and ``after_step(cons, delta, x)`` returns
-        the state to keep -- ``x`` itself, or the minimum reached from it after perturbing a
-        saddle -- and the columns it adds to the record (its ``energy`` and
-        ``extra_iterations`` update the step's).  After a perturbed step the next predictor is
-        the tangent one (a secant through a branch switch would extrapolate the jump), unless
-        its optional ``predict(delta_new, delta, x, cons)`` returns a predictor (None: the
-        path's own).
+        ``solve(cons, guess, retry=False, **newton_options)`` returns ``(x, iterations, residual,
+        energy, settled)`` for each step, instead of damped Newton (``retry``: the attempt is a
+        retry from the same state after a capped first attempt failed; ``settled``:
+        :meth:`femshell.newton.NewtonResult.settled`), and ``after_step(cons, delta, x)`` returns
+        the state to keep -- ``x`` itself, or the minimum reached from it after perturbing a saddle
+        -- and the columns it adds to the record (its ``energy`` and ``extra_iterations`` update the
+        step's). After a perturbed step the next predictor is the tangent one (a secant through a
+        branch switch would extrapolate the jump), unless its optional ``predict(delta_new, delta,
+        x, cons)`` returns a predictor (None: the path's own).
 
     Returns
     -------

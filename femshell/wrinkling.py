@@ -1143,13 +1143,13 @@ class BranchFollower:
 
         Past the switch, a ``retry`` (from the same state, after the first attempt failed within
         :data:`femshell.path.STEP_MAX_ITERATIONS`; :func:`femshell.path.indent` says so) is a
-        :func:`slide`: it goes on past ``max_iter`` while the energy still falls.  Measured on paper-tau188-d33 past
-        ``δ = 23.2``: both retries (to 23.268 and 23.257) ran out of their 100 iterations with
-        the energy still falling (2.9e-3 and 6.6e-3 over the second half, faster at the end,
-        the residual at 1e-2: the pattern reorganizing through a tangent that turned indefinite
-        on the way), so the path halved the step again and again and crawled (0.38 -> 0.008):
-        a shorter step does not remove the secondary bifurcation.  With the slide the retry to
-        23.257 took 247 iterations to a minimum (residual 4.2e-12) and the next steps 1-3 each;
+        :func:`slide`: it goes on past ``max_iter`` while the energy still falls. Measured on
+        paper-tau188-d33 past ``δ = 23.2``: both retries (to 23.268 and 23.257) ran out of their
+        100 iterations with the energy still falling (2.9e-3 and 6.6e-3 over the second half, faster
+        at the end, the residual at 1e-2: the pattern reorganizing through a tangent that turned
+        indefinite on the way), so the path halved the step again and again and crawled (0.38 ->
+        0.008): a shorter step does not remove the secondary bifurcation. With the slide the retry
+        to 23.257 took 247 iterations to a minimum (residual 4.2e-12) and the next steps 1-3 each;
         the one at 28.12 still had not converged after 300 (the step is then halved).
 
         A retry slide that used up all :data:`SLIDE_MAX_ITERATIONS` and left the energy below
