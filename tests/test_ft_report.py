@@ -240,6 +240,10 @@ def test_local_law_on_the_runs_own_base_state(tmp_path, ft_report):
     np.testing.assert_allclose(got, m_local, rtol=2e-2)
     assert result["local_law"]["n"] == rho.size
     assert result["local_law"]["median_abs"] == pytest.approx(1.0, abs=0.05)
+    # the deflection's own trough count: 0.01 cos(4 theta) on every ring (the MPS count, 2 m_local,
+    # is not 4 on any)
+    assert [g["m_W"] for g in result["rings"]] == [4] * rho.size
+    assert result["deflection_count"] == dict(n=rho.size, equal=0)
     text = (tmp_path / "out" / "report.md").read_text()
     assert "eqn:localMlaw on femshell's own base state" in text
     # without states the depth is skipped and the report says why

@@ -197,15 +197,18 @@ def _step_at(run, delta):
 # --------------------------------------------------------------------------------------------
 
 def local_law(run) -> dict:
-    """``{delta: {"rho", "m_local", "m_curv", "sigma_tt0", "W1"}}`` for the saved depths with
-    wrinkled rings: eqn:localMlaw, ``m = tau^1/2 rho (K_curv + K_tens)^1/4``, with
+    """``{delta: {"rho", "m_local", "m_curv", "sigma_tt0", "W1", "m_W"}}`` for the saved depths
+    with wrinkled rings: eqn:localMlaw, ``m = tau^1/2 rho (K_curv + K_tens)^1/4``, with
     ``K_curv = (1 - W0'')^2`` (eqn:Kcurv) and ``K_tens = sigma_rr0 (W1'/W1)^2`` (eqn:Ktens) from
     the azimuthal means of the saved state on the counting rings; ``m_curv`` drops ``K_tens``
-    (the paper's edge argument).  Problems (no scene.toml, no state, a mesh that does not match
+    (the paper's edge argument).  ``m_W`` counts the troughs of the deflection itself on the
+    same rings (:func:`femshell.wrinkles.count_troughs` of the vertex values, nearest node, the
+    MPS count's criterion): the cross-check that the MPS count counts wrinkles.  Problems (no scene.toml, no state, a mesh that does not match
     the state) go to ``run["problems"]`` and the depth is left out."""
     from femshell.postprocess import base_state
     from femshell.run import build_model
     from femshell.scene import SceneError, load_scene
+    from femshell.wrinkles import count_troughs, nearest_node_sampler, sample_rings
 
     path = Path(run["path"])
     states = {}
@@ -248,8 +251,10 @@ def local_law(run) -> dict:
         k_tens[amplitude] = theory.tension_stiffness(b["sigma_rr0"][amplitude],
                                                      b["W1"][amplitude], b["W1_r"][amplitude])
         k_tens = np.maximum(k_tens, 0.0)    # sigma_rr0 > 0 where wrinkled; guard round-off
+        deflection = nearest_node_sampler(model.mesh.p, model.nodal_deflection(x))
         out[delta] = dict(
             rho=rho, sigma_tt0=b["sigma_tt0"], W1=b["W1"],
+            m_W=count_troughs(sample_rings(deflection, rho, 2048)),
             m_local=theory.local_wave_number(rho, run["tau"], k_curv, k_tens),
             m_curv=theory.local_wave_number(rho, run["tau"], k_curv, np.zeros_like(k_curv)))
     return out
@@ -300,6 +305,11 @@ def analyse_depth(columns, tau, delta, nu=0.3, target=DEFAULT_TARGET, local=None
         err_loc = m / m_loc - 1.0
     else:
         m_loc = err_loc = np.full_like(m, np.nan)
+    m_w = np.full_like(m, np.nan)
+    if local is not None and "m_W" in local:       # counted on the same rings
+        at = np.minimum(np.searchsorted(local["rho"], rho), local["rho"].size - 1)
+        same = np.isclose(local["rho"][at], rho)
+        m_w[same] = np.asarray(local["m_W"], dtype=float)[at[same]]
     err_fft = np.where(m_fft > 0, m_fft / m_th - 1.0, np.nan)
     xi = rho / math.sqrt(delta)
     norm = theory.normalize_wave_number(m, tau, delta, nu)
@@ -314,6 +324,7 @@ def analyse_depth(columns, tau, delta, nu=0.3, target=DEFAULT_TARGET, local=None
                   m=int(m[i]) if float(m[i]).is_integer() else float(m[i]),
                   m_fft=None if not np.isfinite(m_fft[i]) else int(round(m_fft[i])),
                   m_err=None if not np.isfinite(m_err[i]) else float(m_err[i]),
+                  m_W=None if not np.isfinite(m_w[i]) else int(m_w[i]),
                   m_ft=float(m_th[i]), error=float(err[i]),
                   m_local=None if not np.isfinite(m_loc[i]) else float(m_loc[i]),
                   error_local=None if not np.isfinite(err_loc[i]) else float(err_loc[i]),
@@ -342,6 +353,7 @@ def analyse_depth(columns, tau, delta, nu=0.3, target=DEFAULT_TARGET, local=None
         local_law_curvature=_stats(err_loc[np.isfinite(err_loc) & curv], target),
         normalized_curvature=_stats(err_norm[curv], target),
         outside_theory_zone=int(np.sum(~in_zone)),
+        deflection_count=dict(n=int(np.isfinite(m_w).sum()), equal=int(np.sum(m_w == m))),
         coverage=coverage,
     )
     if curv_stats["n"] == 0:
@@ -565,6 +577,13 @@ def collapse_figure(runs, out_dir) -> Path | None:
 # the report
 # --------------------------------------------------------------------------------------------
 
+def _deflection_agreement(result):
+    d = result.get("deflection_count") or {}
+    if not d.get("n"):
+        return "-"
+    return f"{d['equal']} of {d['n']}"
+
+
 def _pct(x, signed=False):
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
@@ -759,18 +778,21 @@ def _run_markdown(run, target) -> list[str]:
                   f"{_pct(r['local_law_curvature']['max_abs'])} | - |",
                   f"| m_fft: median abs error, rho > rho_bar | "
                   f"{_pct(r['curvature_fft']['median_abs'])} | - |",
+                  f"| rings where the troughs of W - <W> (m_W) equal the MPS count | "
+                  f"{_deflection_agreement(r)} | - |",
                   f"| collapse m (t/delta_dim)^1/2 vs 1.743 [12(1-nu^2)]^1/4 xi^3/2: median "
                   f"signed error, rho > rho_bar | {_pct(n['median'], True)} | - |",
                   "", "Per ring (region: rho vs rho_bar; the collapse law is the curvature-only "
                   "EQ:FFT_normalization, so it undershoots eq. radialM in the tension region):", "",
-                  "| rho | xi | region | m | m_fft | m_err | m_FT (radialM) | error | "
+                  "| rho | xi | region | m | m_fft | m_err | m_W | m_FT (radialM) | error | "
                   "m_local (localMlaw, own base state) | error | "
                   "m (t/delta_dim)^1/2 | collapse law |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for g in r["rings"]:
             flag = "" if g["in_theory_zone"] else " (outside zone)"
             lines.append(f"| {g['rho']:.3f} | {g['xi']:.3f} | {g['region']}{flag} | {g['m']:.4g} | "
-                         f"{_g(g['m_fft'], 'd')} | {_g(g['m_err'], '.2g')} | {g['m_ft']:.1f} | "
+                         f"{_g(g['m_fft'], 'd')} | {_g(g['m_err'], '.2g')} | "
+                         f"{_g(g.get('m_W'), 'd')} | {g['m_ft']:.1f} | "
                          f"{_pct(g['error'], True)} | {_g(g['m_local'], '.1f')} | "
                          f"{_pct(g['error_local'], True)} | {g['normalized']:.3f} | "
                          f"{g['normalized_ft']:.3f} |")
