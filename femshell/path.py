@@ -255,7 +255,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         Resume point: ``{"delta", "state", "previous_delta", "previous_state", "step"}``.
     on_step : callable, optional
         Called after each converged step as ``on_step(record, x)`` with the record
-        (``stage, delta, force, energy, newton_iterations, residual, wall_s, saved, next_step``;
+        (``stage, delta, force, energy, newton_iterations, settled_iterations, residual, wall_s,
+        saved, next_step``;
         after failed attempts also ``failed_attempts`` and their ``failed_wall_s``, which
         ``wall_s`` -- the converged attempt's -- leaves out).
     follower : object, optional
@@ -354,8 +355,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
             iterations_total = iterations
         record = dict(stage="indent", delta=d_new, force=model.reaction_force(x_new, s),
                       energy=energy, newton_iterations=iterations_total,
-                      residual=residual, wall_s=time.perf_counter() - t0,
-                      saved=d_new == target, **extra)
+                      settled_iterations=settled, residual=residual,
+                      wall_s=time.perf_counter() - t0, saved=d_new == target, **extra)
         if failed:                     # their time is not in wall_s (the converged attempt's)
             record.update(failed_attempts=failed, failed_wall_s=failed_s)
             failed, failed_s = 0, 0.0

@@ -200,6 +200,7 @@ def test_a_step_stopped_on_stagnation_is_timed_by_its_settled_iterations(tiny, r
            on_step=lambda r, x: records.append(r))
     assert records[0]["delta"] == 0.25
     assert records[0]["next_step"] == pytest.approx(0.375 if grown else 0.175)
+    assert records[0]["settled_iterations"] == settled and records[0]["newton_iterations"] == 12
 
 
 class _Quartic:
