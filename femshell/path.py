@@ -212,7 +212,12 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
 #: most at 5 iterations).  5 instead of 4, measured on that run from delta = 11.26 to 15: 17 steps,
 #: 125 Newton iterations, 142 factorizations instead of 27, 144, 171 -- but it ended in another
 #: wrinkled minimum (energy 97.111 against 91.653, force 29.337 against 28.961 at delta = 15): the
-#: step length picks the branch, so 4 stays until the two states are understood.
+#: step length picks the branch, so 4 stays until the two states are understood.  A step stopped on
+#: round-off stagnation counts its settled iterations (:meth:`femshell.newton.NewtonResult.settled`):
+#: paper-tau944-d5 past delta = 3.82 settled after 1-2 iterations and crawled 6-8 more at residuals of
+#: 2-8e-7 to the stagnation stop, so counted by all of them its step stayed at 0.0124 (0.0124 per
+#: 155 s); counted by the settled ones it grew to 0.094 by delta = 4.06, and 3.890 -> 4.364 took 9
+#: steps, 1885 s (0.25 per 1000 s against 0.08), a minimum at every step.
 FAST_ITERATIONS = 4
 
 #: With a follower, a step's first attempt gives up after this many Newton iterations (the scene's
