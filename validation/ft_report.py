@@ -203,8 +203,9 @@ def local_law(run) -> dict:
     the azimuthal means of the saved state on the counting rings; ``m_curv`` drops ``K_tens``
     (the paper's edge argument).  ``m_W`` counts the troughs of the deflection itself on the
     same rings (:func:`femshell.wrinkles.count_troughs` of the vertex values, nearest node, the
-    MPS count's criterion): the cross-check that the MPS count counts wrinkles.  Problems (no scene.toml, no state, a mesh that does not match
-    the state) go to ``run["problems"]`` and the depth is left out."""
+    MPS count's criterion): the cross-check that the MPS count counts wrinkles.  Problems (no
+    scene.toml, no state, a mesh that does not match the state) go to ``run["problems"]`` and the
+    depth is left out."""
     from femshell.postprocess import base_state
     from femshell.run import build_model
     from femshell.scene import SceneError, load_scene
