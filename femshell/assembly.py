@@ -372,12 +372,18 @@ class MembraneAssembler:
 
     def energy(self, x, load_factor=1.0):
         """Total potential energy ``Π(x)``, as ``model.energy``."""
+        bending, stretching, work = self.energy_parts(x, load_factor)
+        return bending + stretching - work
+
+    def energy_parts(self, x, load_factor=1.0):
+        """``(bending, stretching, pressure work)`` of ``Π = bending + stretching - work``,
+        as ``model.energy_parts``."""
         st = self._state(x)
         (exx, eyy, exy), (sxx, syy, sxy) = st["eps"], st["sigma"]
         stretching = 0.5 * np.sum(self._dx * (sxx * exx + syy * eyy + 2.0 * sxy * exy))
         xw = st["xw"]
-        return (0.5 * xw @ (self.bending_stiffness @ xw) + stretching
-                - load_factor * self.load @ xw)
+        return (0.5 * xw @ (self.bending_stiffness @ xw), stretching,
+                load_factor * self.load @ xw)
 
     def _residual(self, st, load_factor):
         dx = self._dx

@@ -502,9 +502,20 @@ class ShellModel:
         ``Π = ½ Wᵀ K_b W + ∫ ½ σ:ε(U, ΠW) - λ loadᵀ W`` (bending, stretching, pressure work)."""
         if self.assembly == "fast":
             return self.assembler.energy(x, load_factor)
+        bending, stretching, work = self.energy_parts(x, load_factor)
+        return bending + stretching - work
+
+    def energy_parts(self, x, load_factor=1.0):
+        """``(bending, stretching, pressure work)``: ``Π = bending + stretching - work``.
+
+        Their magnitudes, not ``|Π|``, set the round-off of ``Π``: on paper-tau944-d5 at
+        ``δ = 4.616`` they are 0.008, 21.6 and 27.4 for ``Π = -5.81``."""
+        if self.assembly == "fast":
+            return self.assembler.energy_parts(x, load_factor)
         _, xw = self.split(x)
         stretching = membrane_energy_density.assemble(self.inplane_basis, **self._fields(x))
-        return 0.5 * xw @ (self.bending_stiffness @ xw) + stretching - load_factor * self.load @ xw
+        return (0.5 * xw @ (self.bending_stiffness @ xw), stretching,
+                load_factor * self.load @ xw)
 
     def residual(self, x, load_factor=1.0):
         """Gradient ``R = ∂Π/∂x``, shape (n_dofs,)."""
@@ -705,6 +716,11 @@ class EquilibriumProblem:
 
     def energy(self, y):
         return self.model.energy(self.state(y), self.load_factor)
+
+    def energy_scale(self, y):
+        """``|bending| + |stretching| + |pressure work|`` at ``y``: the size of what the energy
+        sums, the scale of its round-off (:func:`femshell.newton.newton`)."""
+        return float(sum(abs(e) for e in self.model.energy_parts(self.state(y), self.load_factor)))
 
     def gradient(self, y):
         return self.constraints.reduce_vector(self.model.residual(self.state(y), self.load_factor))

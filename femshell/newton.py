@@ -46,8 +46,18 @@ at ``r = 6.6e-8``, the energy 1.7e-10 (1.7e-12 relative) above the crawled state
 indentation force within 2e-10 relative, the same wave number -- the states differ by 2 % of
 ``max |x|`` along the pattern's neutral drift.  From a slightly different state at 4.51 the
 decrement stayed above round-off while steps of 1e-3 crawled on (100 iterations, a failure); the
-three-flat-steps rule stopped that one after 19 iterations at ``r = 1.9e-8``).  Such a stop is
-logged and the residual reached is returned.  Otherwise :class:`NewtonFailure` is raised: a
+three-flat-steps rule stopped that one after 19 iterations at ``r = 1.9e-8``).  And, after
+:data:`NEUTRAL_STOP_AFTER` iterations, when ``r <= rtol_stagnation`` and the full step's Newton
+decrement without its nearly neutral mode (:func:`femshell.stability.without_neutral_mode`) is
+below the round-off of what the energy sums, ``1e3 eps (|bending| + |stretching| + |pressure
+work|)`` (``problem.energy_scale``, else ``|E|``): the state is an equilibrium but for the
+pattern's rotation against the mesh.  Measured on paper-tau944-d5's step 4.616 -> 4.691 (1.30M
+dofs), a *glide*: the m = 41 pattern's phase moved by the same 3e-4 to 1e-3 per iteration on every
+ring, its amplitude fixed to 1e-4, full steps accepted for a gain of 1-6e-11 in energy each (the
+decrement 4-9e-11), the residual hovering at 0.5-3e-6; 40 iterations and then a 300-iteration
+slide went by without convergence.  The decrement without the rotation was 6-9e-12, the energy's
+parts 0.008 + 21.6 + 27.4 (round-off 1.1e-11) for ``E = -5.2`` (``1e3 eps |E|`` = 1.2e-12).  Such a
+stop is logged and the residual reached is returned.  Otherwise :class:`NewtonFailure` is raised: a
 non-equilibrium state is never returned silently.
 """
 
@@ -64,6 +74,10 @@ from .linalg import EquilibratedFactor, equilibrated, shared_solver
 __all__ = ["NewtonFailure", "NewtonResult", "newton", "ENERGY_ROUND_OFF"]
 
 log = logging.getLogger(__name__)
+
+#: Iterations after which a step at the round-off residual may stop with only a nearly neutral
+#: mode left to move along (the glide of the module notes); below it a step converges as before.
+NEUTRAL_STOP_AFTER = 10
 
 #: Relative round-off of the energy (times ``max(1, |E|)``): changes below it are flat to the
 #: line search and to the stagnation stop (and to :func:`femshell.wrinkling.slide`'s progress test).
@@ -187,6 +201,7 @@ def _without_neutral_mode(K, cache, p):
 
 
 def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50,
+           neutral_stop_after=NEUTRAL_STOP_AFTER,
            mu0=1e-4, mu_min=1e-8, mu_max=1e8, armijo=1e-4, min_alpha=2.0 ** -20,
            reuse=None, reuse_cache=None, shift_rule=None):
     r"""Minimize ``problem.energy`` from ``y0`` by damped, regularized Newton.
@@ -205,6 +220,9 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
     rtol_stagnation : float, default 1e-6
         Scaled residual accepted when the step has stagnated at round-off.
     max_iter : int, default 50
+    neutral_stop_after : int, default :data:`NEUTRAL_STOP_AFTER`
+        After this many iterations, stop at ``r <= rtol_stagnation`` when the energy still to
+        gain without a nearly neutral mode is below round-off (see Convergence).
     mu0 : float, default 1e-4
         First nonzero Levenberg–Marquardt shift (relative to ``diag |K|``), raised tenfold until
         positive definite.
@@ -292,6 +310,21 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
                 cache.update(n=y.size, factor=factor if mu == 0.0 else None)
         step = np.abs(p).max() / (1.0 + np.abs(y).max())
         slope = g @ p
+        if (k > neutral_stop_after and mu == 0.0 and factor is not None
+                and res <= rtol_stagnation and step > stol):
+            q = _without_neutral_mode(K, factor, p)
+            if q is not None:
+                log.debug("newton: decrement %.2e, without the nearly neutral mode %.2e",
+                          -0.5 * slope, -0.5 * (g @ q))
+            # (the round-off of what the energy sums: its parts can be 10x |E|)
+            scale = getattr(problem, "energy_scale", None)
+            floor = flat_tol * max(1.0, abs(energy), scale(y) if scale is not None else 0.0)
+            if q is not None and -0.5 * (g @ q) <= floor:
+                log.info("newton: stopped at residual %.2e after %d iterations: only a nearly "
+                         "neutral mode is left to move along (the energy still to gain without "
+                         "it %.1e, below its round-off %.1e)", res, k - 1, -0.5 * (g @ q), floor)
+                stagnated = "neutral"          # (logged: not the damped-step message below)
+                break
         alpha, full, dropped = 1.0, None, False
         while True:
             if alpha == 0.5 and mu == 0.0 and factor is not None and full is None:
@@ -361,7 +394,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         if not res <= rtol:                  # (NaN fails this too)
             raise NewtonFailure(f"newton: no convergence in {max_iter} iterations (scaled "
                                 f"residual {res:.3e} > rtol {rtol:g})", y, history)
-    if stagnated and not res <= rtol:
+    if stagnated is True and not res <= rtol:
         log.info("newton: stopped at residual %.2e (rtol %g): the energy is stationary to its "
                  "round-off along the damped step", res, rtol)
     log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps", factorizations, reused)

@@ -231,7 +231,7 @@ STEP_MAX_ITERATIONS = 40
 
 def indent(model, constraints, pressurized_state, depths, kind="point", punch_radius=None,
            initial_step=0.25, min_step=1e-4, max_step=1.0, start=None, on_step=None,
-           follower=None, **newton_options):
+           follower=None, on_pending=None, **newton_options):
     r"""Indent the pressurized cap by ``δ`` in adaptive steps, saving the states at ``depths``.
 
     Each step prescribes the indenter's ``W`` values ``x_p - δ s`` (``x_p`` the pressurized state),
@@ -257,7 +257,8 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     initial_step, min_step, max_step : float
         Step control in ``δ``.
     start : dict, optional
-        Resume point: ``{"delta", "state", "previous_delta", "previous_state", "step"}``.
+        Resume point: ``{"delta", "state", "previous_delta", "previous_state", "step"}``, and
+        ``"pending"``: the last ``on_pending`` record from that state.
     on_step : callable, optional
         Called after each converged step as ``on_step(record, x)`` with the record
         (``stage, delta, force, energy, newton_iterations, settled_iterations, residual, wall_s,
@@ -274,7 +275,17 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         -- and the columns it adds to the record (its ``energy`` and ``extra_iterations`` update the
         step's). After a perturbed step the next predictor is the tangent one (a secant through a
         branch switch would extrapolate the jump), unless its optional ``predict(delta_new, delta,
-        x, cons)`` returns a predictor (None: the path's own).
+        x, cons)`` returns a predictor (None: the path's own).  A retry's ``solve`` also gets
+        ``on_chunk(x, done, start_energy)`` (its checkpoints) and ``resume`` (see ``on_pending``).
+    on_pending : callable, optional
+        Work since the last converged step, for a resumed run not to lose it: called as
+        ``on_pending(record)`` after a failed attempt (``record``: ``delta`` it started from, the
+        halved ``step``, ``retry``: the next attempt is a retry, ``state``: its predictor when a
+        failed slide left one (:attr:`femshell.wrinkling.BranchFollower.carried`), else None,
+        ``failed_attempts``, ``failed_wall_s``) and at each checkpoint of a retry (also
+        ``target``, the attempt's depth, ``state`` and ``done``, ``start_energy``: the
+        slide's, ``attempt_s``: its time so far).  With ``start["pending"]`` = that record the
+        path continues there: the same attempts follow as without the interruption.
 
     Returns
     -------
@@ -305,23 +316,51 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     capped = follower is not None and newton_options.get("max_iter", 50) > STEP_MAX_ITERATIONS
     retry_from = None                         # a capped attempt failed from this depth
     failed, failed_s = 0, 0.0                 # failed attempts since the last converged step
+    pending = None if start is None else start.get("pending")
+    if pending is not None:                   # resumed after a failed attempt / in a retry
+        step, failed, failed_s = float(pending["step"]), int(pending["failed_attempts"]), \
+            float(pending["failed_wall_s"])
+        retry_from = delta if pending["retry"] else None
+        log.info("resume: %s from delta = %g after %d failed attempt(s)%s",
+                 "a retry" if pending["retry"] else "the halved step", delta, failed,
+                 f", {int(pending['done'])} iterations into its slide" if pending.get("done")
+                 else "")
     while targets:
         target = targets[0]
         d_new = min(delta + step, target)
         if target - d_new < 0.5 * step:       # do not leave a sliver before the target
             d_new = target
+        resume, spent = None, 0.0
+        if pending is not None and pending.get("target") is not None:
+            d_new = float(pending["target"])   # (not recomputed: the same float)
+            resume = dict(done=int(pending["done"]), start_energy=float(pending["start_energy"]))
+            spent = float(pending["attempt_s"])
         cons = admissible(d_new)
-        # the follower's predictor (near-threshold normal form), else the path's own
-        guess = None if predict is None else predict(d_new, delta, x, cons)
+        if pending is not None and pending.get("state") is not None:
+            guess = pending["state"]           # a checkpoint, or a failed slide's last state
+        else:
+            # the follower's predictor (near-threshold normal form), else the path's own
+            guess = None if predict is None else predict(d_new, delta, x, cons)
         if guess is None and prev is None:     # tangent predictor from the converged state
             guess = tangent_predictor(model, cons, x)
         elif guess is None:                    # secant predictor in the global state
             guess = x + (x - prev[1]) * (d_new - delta) / (delta - prev[0])
-        t0 = time.perf_counter()
+        pending = None
+        t0 = time.perf_counter() - spent       # (a resumed attempt: its time before, too)
         options = newton_options
         retry = capped and retry_from == delta   # the same state again, after a capped failure
         if capped and not retry:
             options = dict(newton_options, max_iter=STEP_MAX_ITERATIONS)
+        if retry and resume is not None:
+            options = dict(options, resume=resume)
+        if retry and on_pending is not None:
+            def checkpoint(xc, done, e0, delta=delta, step=step, d_new=d_new, t0=t0,
+                           failed=failed, failed_s=failed_s):
+                on_pending(dict(delta=delta, step=step, retry=True, target=d_new, state=xc,
+                                done=done, start_energy=e0, attempt_s=time.perf_counter() - t0,
+                                failed_attempts=failed, failed_wall_s=failed_s))
+
+            options = dict(options, on_chunk=checkpoint)
         try:
             if follower is None:
                 result = newton(EquilibriumProblem(model, cons), cons.restrict(guess),
@@ -334,11 +373,15 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
                     cons, guess, retry=retry, **options)
         except NewtonFailure as err:
             failed, failed_s = failed + 1, failed_s + time.perf_counter() - t0
-            if options is not newton_options:
+            if capped and not retry:
                 retry_from = delta             # the retries get the full max_iter
             step = 0.5 * (d_new - delta)
             log.warning("indent: step to delta = %.6g failed (%s); halving the step to %.3g",
                         d_new, err, step)
+            if on_pending is not None:
+                on_pending(dict(delta=delta, step=step, retry=retry_from == delta,
+                                state=getattr(follower, "carried", None), failed_attempts=failed,
+                                failed_wall_s=failed_s))
             if step < min_step:
                 raise PathFailure(
                     f"indentation stopped at delta = {delta:.6g}: the step to {d_new:.6g} did not "

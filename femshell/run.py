@@ -208,6 +208,15 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
         else:
             start.update(previous_delta=0.0, previous_state=x_p)
         log.info("resume: indentation continues from delta = %g", start["delta"])
+    pending = run.load_pending()
+    if pending is not None:   # work since the last converged step: failed attempts, a slide
+        here = start["delta"] if start is not None else 0.0
+        if pending.get("delta") != here:
+            log.warning("resume: states/pending.npz is from delta = %s, not the last converged "
+                        "step's %g: ignored", pending.get("delta"), here)
+        else:
+            start = start or dict(delta=0.0, state=x_p, step=scene.solver.initial_step)
+            start["pending"] = pending
     t0 = time.perf_counter()
     outputs = StepOutputs(scene, run, model, constraints)
     follower = _follower(scene, run, model, constraints, x_p, rows)
@@ -229,7 +238,8 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
     indent(model, constraints, x_p, scene.indenter.depths, kind=scene.indenter.kind,
            punch_radius=scene.indenter.radius or None, initial_step=scene.solver.initial_step,
            min_step=scene.solver.min_step, max_step=scene.solver.max_step, start=start,
-           on_step=on_step, follower=follower, **_newton_options(scene))
+           on_step=on_step, follower=follower, on_pending=run.save_pending,
+           **_newton_options(scene))
     timings["indent_s"] = timings.get("indent_s", 0.0) + time.perf_counter() - t0
     run.write_summary(timings=timings)
     outputs.finish()

@@ -143,6 +143,37 @@ class RunDir:
             self.save_state(int(row["step"]), state, **arrays)
         self.rows.append(row)
         write_atomic(self.path / "steps.csv", self._csv(self.rows))
+        self.clear_pending()             # the work since the last step is this step now
+
+    def save_pending(self, record: dict) -> Path:
+        """Keep the work since the last converged step (:func:`femshell.path.indent`'s
+        ``on_pending`` record: numbers and an optional ``state`` array) in
+        ``states/pending.npz``, replacing the one before."""
+        record = dict(record)
+        state = record.pop("state", None)
+        arrays = {} if state is None else {"state": np.asarray(state, dtype=float)}
+        if state is not None and not np.all(np.isfinite(arrays["state"])):
+            raise FloatingPointError("the pending state has NaN or Inf; it is not saved")
+        buf = io.BytesIO()
+        np.savez(buf, record=np.array(json.dumps(_jsonable(record))), **arrays)
+        path = self.path / "states" / "pending.npz"
+        write_atomic(path, buf.getvalue())
+        return path
+
+    def load_pending(self) -> dict | None:
+        """The record :meth:`save_pending` kept (``state`` None without one), or None."""
+        path = self.path / "states" / "pending.npz"
+        if not path.exists():
+            return None
+        with np.load(path) as data:
+            record = json.loads(str(data["record"]))
+            record["state"] = data["state"] if "state" in data.files else None
+        return record
+
+    def clear_pending(self) -> None:
+        path = self.path / "states" / "pending.npz"
+        if path.exists():
+            path.unlink()
 
     def _csv(self, rows: list[dict]) -> str:
         columns = list(self.STEP_COLUMNS)

@@ -929,7 +929,8 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
 # --------------------------------------------------------------------------------------------
 
 
-def slide(problem, y0, max_iter=100, max_total=None, **newton_options):
+def slide(problem, y0, max_iter=100, max_total=None, done=0, start_energy=None, on_chunk=None,
+          **newton_options):
     r"""Damped Newton from a perturbed saddle ``y0`` down to the nearby equilibrium, in chunks
     of ``max_iter`` iterations, up to ``max_total`` (default :data:`SLIDE_MAX_ITERATIONS`).
 
@@ -948,6 +949,12 @@ def slide(problem, y0, max_iter=100, max_total=None, **newton_options):
     max_iter : int, default 100
         Iterations per chunk (``[solver] max_iter``).
     max_total : int, optional
+    done, start_energy : optional
+        A slide resumed from a checkpoint: the iterations already made and the energy it started
+        from (the checkpoint's ``on_chunk`` arguments); the same iterations follow as without
+        the interruption.
+    on_chunk : callable, optional
+        Called as ``on_chunk(y, done, start_energy)`` before a chunk is continued (a checkpoint).
     **newton_options
         For :func:`femshell.newton.newton` (``rtol``, ...).
 
@@ -960,11 +967,12 @@ def slide(problem, y0, max_iter=100, max_total=None, **newton_options):
     ------
     NewtonFailure
         A chunk failed otherwise (line search), stopped progressing, or ``max_total`` was
-        reached; with the last state and the whole history.
+        reached; with the last state and the whole history (since ``done``), and ``descended``:
+        ``max_total`` was reached with the energy below ``start_energy``.
     """
     max_total = SLIDE_MAX_ITERATIONS if max_total is None else int(max_total)
     max_iter = max(1, min(int(max_iter), max_total))
-    y, done, history = np.asarray(y0, dtype=float), 0, []
+    y, done, history = np.asarray(y0, dtype=float), int(done), []
     while True:
         chunk = min(max_iter, max_total - done)
         try:
@@ -973,6 +981,8 @@ def slide(problem, y0, max_iter=100, max_total=None, **newton_options):
             h = err.history
             done += len(h) - 1
             history += h if not history else h[1:]
+            if start_energy is None:
+                start_energy = h[0]["energy"]
             half = h[(len(h) - 1) // 2:]
             drop = half[0]["energy"] - half[-1]["energy"]
             if len(h) - 1 < chunk:       # failed otherwise (line search): not a cut chunk
@@ -982,12 +992,16 @@ def slide(problem, y0, max_iter=100, max_total=None, **newton_options):
                         or half[-1]["residual"] <= 0.5 * half[0]["residual"])
             if done >= max_total or not progress:
                 why = "" if progress else ", no progress in the last chunk"
-                raise NewtonFailure(f"{err}; {done} iterations in all{why}", err.state,
-                                    history) from err
+                failure = NewtonFailure(f"{err}; {done} iterations in all{why}", err.state,
+                                        history)
+                failure.descended = done >= max_total and h[-1]["energy"] < start_energy
+                raise failure from err
             log.info("follow: slide not converged after %d iterations (residual %.2e) but the "
                      "energy still falls (%.2e over the last %d): going on", done,
                      h[-1]["residual"], drop, len(half) - 1)
             y = err.state
+            if on_chunk is not None:
+                on_chunk(y, done, start_energy)
             continue
         if done:
             result.history = history + result.history[1:]
@@ -1087,7 +1101,7 @@ class BranchFollower:
         self._plain_failures = 0
         self._normal_form = None      # set by the switch at the onset, for the next predictor
         self._tangent = {}            # the last check's factorization (see _neutral)
-        self._carried = None          # a retry slide's last state, for the halved retry
+        self.carried = None           # a retry slide's last state, for the halved retry
 
     # -- the step's predictor and solve ------------------------------------------------------
 
@@ -1114,7 +1128,7 @@ class BranchFollower:
           Newton iterations from the secant, 4 from the tangent (0.5 -> 1: 4 and 4).
         """
         kept, self._tangent = self._tangent, {}
-        carried, self._carried = self._carried, None
+        carried, self.carried = self.carried, None
         if carried is not None:
             log.info("follow: the halved retry to delta %.6g starts where the failed retry's "
                      "slide ended", delta_new)
@@ -1136,7 +1150,7 @@ class BranchFollower:
                                  tangent=(kept["tangent"], kept["K"], kept["factor"]),
                                  neutral=not self.axisymmetric)
 
-    def solve(self, cons, guess, retry=False, **newton_options):
+    def solve(self, cons, guess, retry=False, resume=None, on_chunk=None, **newton_options):
         """``(x, iterations, residual, energy, settled)`` of the step (``settled``:
         :meth:`femshell.newton.NewtonResult.settled` at ``rtol_stagnation``): plain Newton while
         on the axisymmetric branch (damped Newton if it fails), damped Newton past the switch.
@@ -1155,7 +1169,12 @@ class BranchFollower:
         A retry slide that used up all :data:`SLIDE_MAX_ITERATIONS` and left the energy below
         its start's is not thrown away: its last state is the :meth:`predict`-ion of the halved
         retry, which slides on from there (the pattern's reorganization goes on at the shallower
-        depth; without it the 300 iterations at 28.12 were lost)."""
+        depth; without it the 300 iterations at 28.12 were lost); it is kept in :attr:`carried`
+        until then.
+
+        A retry slide's checkpoints: ``on_chunk(x, done, start_energy)`` after each of its chunks
+        (:func:`slide`); ``resume = {"done", "start_energy"}`` continues one from such a state
+        ``guess``."""
         problem = EquilibriumProblem(self.model, cons)
         if self.axisymmetric:
             try:
@@ -1172,12 +1191,14 @@ class BranchFollower:
                 self._plain_failures = 0
                 return x, iterations, residual, problem.energy(cons.restrict(x)), iterations
         if retry:
+            chunk = None if on_chunk is None else (
+                lambda y, done, e0: on_chunk(cons.expand(y), done, e0))
             try:
-                result = slide(problem, cons.restrict(guess), **newton_options)
+                result = slide(problem, cons.restrict(guess), on_chunk=chunk,
+                               **dict(resume or {}), **newton_options)
             except NewtonFailure as err:
-                h = err.history
-                if len(h) - 1 >= SLIDE_MAX_ITERATIONS and h[-1]["energy"] < h[0]["energy"]:
-                    self._carried = cons.expand(err.state)
+                if getattr(err, "descended", False):
+                    self.carried = cons.expand(err.state)
                 raise
         else:
             result = newton(problem, cons.restrict(guess), **newton_options)

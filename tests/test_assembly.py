@@ -43,6 +43,12 @@ def test_tangent_matches_model(pair):
 def test_energy_matches_model(pair):
     model, fast, x = pair
     assert fast.energy(x, 0.7) == pytest.approx(model.energy(x, 0.7), rel=1e-12)
+    # its parts (bending, stretching, pressure work): the same in both, Π = b + s - w
+    parts, fast_parts = model.energy_parts(x, 0.7), fast.energy_parts(x, 0.7)
+    np.testing.assert_allclose(fast_parts, parts, rtol=1e-12)
+    assert parts[0] + parts[1] - parts[2] == model.energy(x, 0.7)
+    assert parts[2] == pytest.approx(0.7 * model.energy_parts(x, 1.0)[2], rel=1e-14)
+    assert min(parts[:2]) > 0
 
 
 def test_residual_and_tangent_share_state(pair):

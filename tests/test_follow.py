@@ -235,6 +235,88 @@ def test_slide_goes_on_past_max_iter_while_the_energy_falls():
     assert len(failure.value.history) == 13
 
 
+def test_a_slide_resumed_from_a_checkpoint_repeats_the_uninterrupted_one():
+    # slide(on_chunk=...) hands out (y, done, start_energy) before each continued chunk; a slide
+    # started there with done and start_energy makes the same iterations to the same state
+    # (run.py keeps the last checkpoint in states/pending.npz: an interrupted 300-iteration
+    # retry slide resumes where it was).  Also when it runs out of max_total: the same failure,
+    # ``descended`` (the energy below the slide's start) either way.
+    y0 = np.array([1.0, -0.8, 0.6])
+    checkpoints = []
+    full = slide(_Quartic(), y0, max_iter=5, on_chunk=lambda *c: checkpoints.append(c))
+    assert [done for _, done, _ in checkpoints] == [5, 10, 15]
+    assert all(e0 == _Quartic().energy(y0) for _, _, e0 in checkpoints)
+    y, done, e0 = checkpoints[1]
+    resumed = slide(_Quartic(), y, max_iter=5, done=done, start_energy=e0)
+    assert resumed.iterations == full.iterations == 18
+    np.testing.assert_array_equal(resumed.state, full.state)
+    with pytest.raises(NewtonFailure, match="12 iterations in all") as cut:
+        slide(_Quartic(), y0, max_iter=5, max_total=12)
+    with pytest.raises(NewtonFailure, match="12 iterations in all") as cut_resumed:
+        slide(_Quartic(), checkpoints[0][0], max_iter=5, max_total=12, done=5, start_energy=e0)
+    np.testing.assert_array_equal(cut_resumed.value.state, cut.value.state)
+    assert cut.value.descended and cut_resumed.value.descended
+
+
+def test_a_retry_resumes_from_its_pending_record(tiny):
+    # femshell.path.indent's on_pending: after the capped first attempt failed, {retry, the
+    # halved step}; during the retry, its slide's checkpoints.  Started with start["pending"] =
+    # the last record, the path goes straight to the retry (no capped attempt again), to the same
+    # depth, from the checkpoint's state, with the slide's count -- the steps of an uninterrupted
+    # run follow.
+    model, constraints, x_p = tiny
+    inner = BranchFollower(model, constraints, x_p)
+
+    class Interrupted(Exception):
+        pass
+
+    class Follower:
+        def __init__(self, fail_first, stop_in_retry):
+            self.seen, self.fail_first, self.stop = [], fail_first, stop_in_retry
+
+        def solve(self, cons, guess, retry=False, resume=None, on_chunk=None, **options):
+            self.seen.append((options["max_iter"], retry, resume, guess))
+            if self.fail_first and len(self.seen) == 1:
+                raise NewtonFailure("as if not converged within the cap", guess, [])
+            if retry and self.stop:
+                on_chunk(guess, 7, -1.0)          # a slide's checkpoint, then interrupted
+                raise Interrupted
+            return inner.solve(cons, guess, **options)
+
+        def after_step(self, cons, delta, x):
+            return inner.after_step(cons, delta, x)
+
+    options = dict(initial_step=0.5, rtol=1e-11, max_iter=100)
+    reference = indent(model, constraints, x_p, [0.5], follower=Follower(True, False), **options)
+    pendings = []
+    with pytest.raises(Interrupted):
+        indent(model, constraints, x_p, [0.5], follower=Follower(True, True),
+               on_pending=pendings.append, **options)
+    failed, checkpoint = pendings
+    assert failed["delta"] == 0.0 and failed["step"] == 0.25 and failed["retry"]
+    assert failed["state"] is None and failed["failed_attempts"] == 1
+    assert checkpoint["target"] == 0.25 and checkpoint["done"] == 7
+    assert checkpoint["start_energy"] == -1.0 and checkpoint["attempt_s"] >= 0.0
+    for pending in (failed, checkpoint):
+        follower = Follower(False, False)
+        records = []
+        saved = indent(model, constraints, x_p, [0.5], follower=follower,
+                       start=dict(delta=0.0, state=x_p, step=0.5, pending=pending),
+                       on_step=lambda r, x: records.append(r), **options)
+        max_iter, retry, resume, guess = follower.seen[0]
+        assert (max_iter, retry) == (100, True)          # the retry: no capped attempt first
+        if pending is checkpoint:
+            assert resume == dict(done=7, start_energy=-1.0)
+            np.testing.assert_array_equal(guess, checkpoint["state"])
+        else:
+            assert resume is None
+        assert [s for s, *_ in follower.seen[1:]] == [40]   # the next step capped again
+        assert records[0]["delta"] == 0.25 and records[0]["failed_attempts"] == 1
+        (r, x), = saved
+        assert r["delta"] == reference[0][0]["delta"] == 0.5
+        np.testing.assert_allclose(x, reference[0][1], rtol=0, atol=1e-12 * np.abs(x).max())
+
+
 def test_slide_stops_when_a_chunk_made_no_progress(monkeypatch):
     calls = []
 

@@ -232,3 +232,54 @@ def test_interrupt_during_pressurization(workspace, tmp_path, monkeypatch):
     assert summary["status"] == "interrupted" and summary["last_step"]["load"] == 0.5
     assert _resume(workspace, out) == 0
     _check_same_as_clean(out, workspace["clean"])
+
+
+def test_interrupt_after_a_failed_attempt_resumes_with_the_halved_step(workspace, tmp_path,
+                                                                       monkeypatch):
+    # A failed attempt's outcome (the halved step; with a follower: the retry, a failed slide's
+    # last state, the slide's checkpoints) is kept in states/pending.npz until the next step
+    # converges: a run interrupted in between resumes with it instead of redoing the failed
+    # attempt (paper-tau188-d33: a capped attempt is 40 iterations, a retry slide up to 300).
+    # Reference: the scene run with one injected Newton failure (the fifth solve, the third
+    # indentation step), uninterrupted.
+    import femshell.path
+    from femshell.newton import NewtonFailure
+    from femshell.scene import load_scene
+
+    solve = femshell.path.newton
+
+    def failing_once(calls):
+        def newton(problem, y0, **options):
+            calls.append(1)
+            if len(calls) == 5:
+                raise NewtonFailure("as if not converged", y0, [])
+            return solve(problem, y0, **options)
+        return newton
+
+    monkeypatch.setenv("FEMSHELL_MESH_CACHE", str(workspace["cache"]))
+    monkeypatch.setattr(femshell.path, "newton", failing_once([]))
+    reference = tmp_path / "reference"
+    assert main(["run", str(workspace["scene"]), "--out", str(reference)]) == 0
+    rows = _rows(reference / "steps.csv")
+    assert rows[4]["failed_attempts"] == "1"          # step 4 = indentation step 3, halved
+    assert float(rows[4]["delta"]) == pytest.approx(0.125)
+    assert not (reference / "states" / "pending.npz").exists()
+
+    saved = RunDir.save_pending
+
+    def save_then_stop(self, record):
+        saved(self, record)
+        raise KeyboardInterrupt
+
+    out = tmp_path / "run"
+    monkeypatch.setattr(femshell.path, "newton", failing_once([]))
+    monkeypatch.setattr(RunDir, "save_pending", save_then_stop)
+    assert main(["run", str(workspace["scene"]), "--out", str(out)]) == EXIT_INTERRUPTED
+    pending = RunDir(out, load_scene(out / "scene.toml"), resume=True).load_pending()
+    assert pending["delta"] == 0.1 and pending["step"] == pytest.approx(0.025)
+    assert pending["failed_attempts"] == 1 and not pending["retry"] and pending["state"] is None
+    monkeypatch.setattr(femshell.path, "newton", solve)
+    monkeypatch.setattr(RunDir, "save_pending", saved)
+    assert _resume(workspace, out) == 0
+    _check_same_as_clean(out, reference)
+    assert not (out / "states" / "pending.npz").exists()

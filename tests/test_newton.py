@@ -252,3 +252,31 @@ def test_settled_counts_the_iterations_until_the_residual_stayed_below(residuals
                           residual=residuals[-1], energy=0.0, history=history)
     assert result.settled(1e-6) == settled
     assert NewtonResult(state=np.zeros(1), iterations=4, residual=0.0, energy=0.0).settled(1e-6) == 4
+
+
+@pytest.mark.parametrize("A, after, stops", [(1e-9, 3, True), (1e-9, 20, False),
+                                             (1e-6, 3, False)])
+def test_newton_stops_when_only_a_nearly_neutral_mode_is_left_to_move(monkeypatch, A, after,
+                                                                       stops):
+    """``e_w = A w⁴ / 4`` from ``w = 1``, ``u = 1`` (converged): every full step lowers the energy
+    and Newton converges only linearly along ``w`` (``w -> 2w/3``, the residual ``A w³`` x 0.296
+    per iteration), as the tau = 944 glide crawled along the pattern's rotation.  With
+    ``A = 1e-9`` the ``w`` mode is nearly neutral (Jacobi-metric eigenvalue ``6 A w²``, 5.3e-10
+    after three iterations) and the step without it gains nothing (``u`` sits at 1): past
+    ``neutral_stop_after = 3`` iterations Newton stops (residual 2.6e-11 <= rtol_stagnation)
+    instead of running out of ``max_iter = 5``; with the rule only after 20, or with
+    ``A = 1e-6`` (eigenvalue 2.1e-7: not neutral), it does not.  (Past five iterations the 2x2
+    tangent's conditioning, 1e11, makes the unshifted solve unreliable: the test stops there.)"""
+    monkeypatch.setenv("FEMSHELL_SOLVER", "superlu")     # (see the tests above)
+    problem = Rotated(lambda w: A * w ** 4 / 4, lambda w: A * w ** 3, lambda w: 3 * A * w ** 2)
+    y0 = problem.R @ np.array([1.0, 1.0])
+    if not stops:
+        with pytest.raises(NewtonFailure, match="no convergence in 5"):
+            newton(problem, y0, rtol=1e-16, max_iter=5, neutral_stop_after=after)
+        return
+    result = newton(problem, y0, rtol=1e-16, max_iter=5, neutral_stop_after=after)
+    u, w = problem.R @ result.state
+    assert result.iterations == 3
+    assert all(h["step"] == 1.0 and h["shift"] == 0.0 for h in result.history[1:])
+    assert w == pytest.approx((2 / 3) ** 3, rel=1e-6)
+    assert result.residual == pytest.approx(A * w ** 3, rel=1e-6)

@@ -45,3 +45,26 @@ def test_nan_state_refused(tmp_path):
     with pytest.raises(FloatingPointError, match="NaN"):
         run.add_step({"stage": "x"}, state=np.array([1.0, np.nan]))
     assert not (tmp_path / "out" / "steps.csv").exists()
+
+
+def test_pending_work_round_trips_and_a_converged_step_clears_it(tmp_path):
+    # states/pending.npz: the work since the last converged step (femshell.path.indent's
+    # on_pending record), exact floats and the optional state; the next step replaces it.
+    run = RunDir(tmp_path / "out", scene())
+    assert run.load_pending() is None
+    run.save_pending(dict(delta=0.1, step=0.025, retry=False, state=None, failed_attempts=1,
+                          failed_wall_s=3.5))
+    assert RunDir(tmp_path / "out", scene(), resume=True).load_pending() == dict(
+        delta=0.1, step=0.025, retry=False, state=None, failed_attempts=1, failed_wall_s=3.5)
+    x = np.array([0.1, 1.0 / 3.0, -2.0])
+    run.save_pending(dict(delta=0.1, step=0.025, retry=True, target=0.125, state=x, done=100,
+                          start_energy=-5.21542306552, attempt_s=1.0, failed_attempts=1,
+                          failed_wall_s=3.5))
+    got = run.load_pending()
+    np.testing.assert_array_equal(got.pop("state"), x)
+    assert got["target"] == 0.125 and got["done"] == 100 and got["start_energy"] == -5.21542306552
+    with pytest.raises(FloatingPointError, match="NaN"):
+        run.save_pending(dict(delta=0.1, state=np.array([np.nan])))
+    run.add_step({"stage": "indent", "delta": 0.125}, state=x)
+    assert run.load_pending() is None
+    assert not list((tmp_path / "out" / "states").glob(".*"))

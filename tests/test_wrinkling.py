@@ -350,7 +350,7 @@ def test_normal_form_predictor_is_exact_on_a_square_root_branch():
         return x0 + d * v + np.sqrt(max(d - delta_c, 0.0)) * phi
 
     follower = wr.BranchFollower.__new__(wr.BranchFollower)
-    follower._tangent, follower._carried, follower.axisymmetric = {}, None, False
+    follower._tangent, follower.carried, follower.axisymmetric = {}, None, False
     x_axi_s = x0 + delta_s * v
     follower._normal_form = dict(delta_c=delta_c, delta_s=delta_s, x_axi=x_axi_s,
                                  slope=(x_axi_s - (x0 + delta_0 * v)) / (delta_s - delta_0))
