@@ -51,12 +51,13 @@ three-flat-steps rule stopped that one after 19 iterations at ``r = 1.9e-8``).  
 decrement without its nearly neutral mode (:func:`femshell.stability.without_neutral_mode`) is
 below the round-off of what the energy sums, ``1e3 eps (|bending| + |stretching| + |pressure
 work|)`` (``problem.energy_scale``, else ``|E|``): the state is an equilibrium but for the
-pattern's rotation against the mesh.  Measured on paper-tau944-d5's step 4.616 -> 4.691 (1.30M
-dofs), a *glide*: the m = 41 pattern's phase moved by the same 3e-4 to 1e-3 per iteration on every
-ring, its amplitude fixed to 1e-4, full steps accepted for a gain of 1-6e-11 in energy each (the
-decrement 4-9e-11), the residual hovering at 0.5-3e-6; 40 iterations and then a 300-iteration
-slide went by without convergence.  The decrement without the rotation was 6-9e-12, the energy's
-parts 0.008 + 21.6 + 27.4 (round-off 1.1e-11) for ``E = -5.2`` (``1e3 eps |E|`` = 1.2e-12).  Such a
+pattern's rotation against the mesh.  Measured on paper-tau944-d5's step 4.616 -> 4.691
+(1.30M dofs; ``validation/glide_probe.py``), a *glide*: the m = 41 pattern's phase moved by the
+same 3e-4 to 1e-3 per iteration on every ring, its amplitude fixed to 3e-4, full steps accepted
+for a gain of 1-6e-11 in energy each (the decrement 4-9e-11), the residual hovering at 0.5-3e-6;
+40 iterations and then a 300-iteration slide went by without convergence.  The decrement
+without the rotation was 6-9e-12, the energy's parts 0.008 + 21.6 + 27.4 (round-off 1.1e-11)
+for ``E = -5.2`` (``1e3 eps |E|`` = 1.2e-12); with the stop the step took 14 iterations.  Such a
 stop is logged and the residual reached is returned.  Otherwise :class:`NewtonFailure` is raised: a
 non-equilibrium state is never returned silently.
 """
