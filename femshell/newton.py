@@ -58,7 +58,9 @@ for a gain of 1-6e-11 in energy each (the decrement 4-9e-11), the residual hover
 40 iterations and then a 300-iteration slide went by without convergence.  The decrement
 without the rotation was 6-9e-12, the energy's parts 0.008 + 21.6 + 27.4 (round-off 1.1e-11)
 for ``E = -5.2`` (``1e3 eps |E|`` = 1.2e-12); with the stop the step took 14 iterations.  Such a
-stop is logged and the residual reached is returned.  Otherwise :class:`NewtonFailure` is raised: a
+stop is logged and the residual reached is returned; it is tried from ``r <= 10 rtol_stagnation``
+on, and takes the step without the mode when that lands at ``r <= rtol_stagnation`` (else it stops
+only at ``r <= rtol_stagnation``).  Otherwise :class:`NewtonFailure` is raised: a
 non-equilibrium state is never returned silently.
 """
 
@@ -312,7 +314,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         step = np.abs(p).max() / (1.0 + np.abs(y).max())
         slope = g @ p
         if (k > neutral_stop_after and mu == 0.0 and factor is not None
-                and res <= rtol_stagnation and step > stol):
+                and res <= 10.0 * rtol_stagnation and step > stol):
             q = _without_neutral_mode(K, factor, p)
             if q is not None:
                 log.debug("newton: decrement %.2e, without the nearly neutral mode %.2e",
@@ -321,11 +323,21 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
             scale = getattr(problem, "energy_scale", None)
             floor = flat_tol * max(1.0, abs(energy), scale(y) if scale is not None else 0.0)
             if q is not None and -0.5 * (g @ q) <= floor:
-                log.info("newton: stopped at residual %.2e after %d iterations: only a nearly "
-                         "neutral mode is left to move along (the energy still to gain without "
-                         "it %.1e, below its round-off %.1e)", res, k - 1, -0.5 * (g @ q), floor)
-                stagnated = "neutral"          # (logged: not the damped-step message below)
-                break
+                # the step without the mode: where the equilibrium is but for the mode
+                y_q = y + q
+                e_q, g_q = problem.energy(y_q), problem.gradient(y_q)
+                r_q = np.linalg.norm(g_q) / ref
+                landed = r_q <= rtol_stagnation and e_q <= energy + floor
+                if landed:
+                    y, g, energy, res = y_q, g_q, e_q, r_q
+                    record(k, 1.0)
+                if landed or res <= rtol_stagnation:
+                    log.info("newton: stopped at residual %.2e after %d iterations: only a "
+                             "nearly neutral mode is left to move along (the energy still to gain "
+                             "without it %.1e, below its round-off %.1e)", res,
+                             len(history) - 1, -0.5 * (g @ q), floor)
+                    stagnated = "neutral"      # (logged: not the damped-step message below)
+                    break
         alpha, full, dropped = 1.0, None, False
         while True:
             if alpha == 0.5 and mu == 0.0 and factor is not None and full is None:

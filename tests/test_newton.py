@@ -263,8 +263,8 @@ def test_newton_stops_when_only_a_nearly_neutral_mode_is_left_to_move(monkeypatc
     per iteration), as the tau = 944 glide crawled along the pattern's rotation.  With
     ``A = 1e-9`` the ``w`` mode is nearly neutral (Jacobi-metric eigenvalue ``6 A w²``, 5.3e-10
     after three iterations) and the step without it gains nothing (``u`` sits at 1): past
-    ``neutral_stop_after = 3`` iterations Newton stops (residual 2.6e-11 <= rtol_stagnation)
-    instead of running out of ``max_iter = 5``; with the rule only after 20, or with
+    ``neutral_stop_after = 3`` iterations Newton takes that step and stops (residual 2.6e-11 <=
+    rtol_stagnation) instead of running out of ``max_iter = 5``; with the rule only after 20, or with
     ``A = 1e-6`` (eigenvalue 2.1e-7: not neutral), it does not.  (Past five iterations the 2x2
     tangent's conditioning, 1e11, makes the unshifted solve unreliable: the test stops there.)"""
     monkeypatch.setenv("FEMSHELL_SOLVER", "superlu")     # (see the tests above)
@@ -276,7 +276,45 @@ def test_newton_stops_when_only_a_nearly_neutral_mode_is_left_to_move(monkeypatc
         return
     result = newton(problem, y0, rtol=1e-16, max_iter=5, neutral_stop_after=after)
     u, w = problem.R @ result.state
-    assert result.iterations == 3
+    # three Newton iterations, then the step without the w mode (u stays at 1, w unmoved)
+    assert result.iterations == 4
     assert all(h["step"] == 1.0 and h["shift"] == 0.0 for h in result.history[1:])
-    assert w == pytest.approx((2 / 3) ** 3, rel=1e-6)
+    assert w == pytest.approx((2 / 3) ** 3, rel=1e-6) and u == pytest.approx(1.0, abs=1e-12)
     assert result.residual == pytest.approx(A * w ** 3, rel=1e-6)
+
+
+def test_newton_takes_the_step_without_the_neutral_mode_where_it_lands_on_an_equilibrium(
+        monkeypatch):
+    """A stiff ``u`` (``E_u = ½ 1e3 (u - 1)²``) 5e-9 short of 1 and ``e_w = A w⁴ / 4``,
+    ``A = 1e-6``, at ``w = 0.9``: the residual 5.05e-6 is above rtol_stagnation, mostly ``u``'s,
+    whose step gains only 1.25e-14 (below round-off); the ``w`` mode is nearly neutral
+    (eigenvalue 4.9e-9).  Checked from the first iteration (``neutral_stop_after = 0``), Newton
+    takes the step without the ``w`` mode -- ``u`` to 1, ``w`` unmoved -- which lands at the
+    residual 7.3e-7 = ``A w³`` <= rtol_stagnation, and stops there; the full step would have
+    moved ``w`` to 0.6 (tau = 944 at delta = 4.7: the residual hovered at 1-6e-6 after the full
+    steps' rotations)."""
+    monkeypatch.setenv("FEMSHELL_SOLVER", "superlu")     # (see the tests above)
+    A, k = 1e-6, 1e3
+
+    class Stiff(Rotated):
+        def energy(self, y):
+            u, w = self.R @ y
+            return 0.5 * k * (u - 1.0) ** 2 + A * w ** 4 / 4
+
+        def gradient(self, y):
+            u, w = self.R @ y
+            return self.R @ np.array([k * (u - 1.0), A * w ** 3])
+
+        def hessian(self, y):
+            u, w = self.R @ y
+            return sp.csr_matrix(self.R @ np.diag([k, 3 * A * w ** 2]) @ self.R)
+
+    problem = Stiff(None, None, None)
+    y0 = problem.R @ np.array([1.0 - 5e-9, 0.9])
+    result = newton(problem, y0, rtol=1e-16, max_iter=5, neutral_stop_after=0)
+    u, w = problem.R @ result.state
+    assert result.iterations == 1
+    assert u == pytest.approx(1.0, abs=1e-14) and w == pytest.approx(0.9, rel=1e-9)
+    assert result.residual == pytest.approx(A * 0.9 ** 3, rel=1e-6)
+    with pytest.raises(NewtonFailure):           # without the rule: w crawls (2/3 per step)
+        newton(problem, y0, rtol=1e-16, max_iter=5, neutral_stop_after=10)
