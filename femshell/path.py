@@ -284,8 +284,13 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         failed slide left one (:attr:`femshell.wrinkling.BranchFollower.carried`), else None,
         ``failed_attempts``, ``failed_wall_s``) and at each checkpoint of a retry (also
         ``target``, the attempt's depth, ``state`` and ``done``, ``start_energy``: the
-        slide's, ``attempt_s``: its time so far).  With ``start["pending"]`` = that record the
-        path continues there: the same attempts follow as without the interruption.
+        slide's, ``attempt_s``: its time so far), and at each checkpoint of the follower's
+        escape from a converged step's saddle (``after_step(..., on_chunk=)``: ``target``,
+        ``step_state``, the step's solution, ``escape``: the follower's checkpoint with
+        ``newton``, the step's ``iterations, residual, energy, settled``, and its arrays
+        ``state``, ``kept_state``).  With ``start["pending"]`` = that record the path continues
+        there (an escape's step is not solved again: ``after_step(..., resume=)``): the same
+        attempts follow as without the interruption.
 
     Returns
     -------
@@ -330,13 +335,21 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         d_new = min(delta + step, target)
         if target - d_new < 0.5 * step:       # do not leave a sliver before the target
             d_new = target
-        resume, spent = None, 0.0
+        resume, spent, escape = None, 0.0, None
         if pending is not None and pending.get("target") is not None:
             d_new = float(pending["target"])   # (not recomputed: the same float)
-            resume = dict(done=int(pending["done"]), start_energy=float(pending["start_energy"]))
             spent = float(pending["attempt_s"])
+            if pending.get("escape") is not None:   # the step converged; its saddle's escape ran
+                escape = dict(pending["escape"], state=pending["state"],
+                              kept_state=pending.get("kept_state"),
+                              step_state=pending["step_state"])
+            else:
+                resume = dict(done=int(pending["done"]),
+                              start_energy=float(pending["start_energy"]))
         cons = admissible(d_new)
-        if pending is not None and pending.get("state") is not None:
+        if escape is not None:
+            guess = escape["step_state"]        # (not solved again)
+        elif pending is not None and pending.get("state") is not None:
             guess = pending["state"]           # a checkpoint, or a failed slide's last state
         else:
             # the follower's predictor (near-threshold normal form), else the path's own
@@ -362,7 +375,11 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
 
             options = dict(options, on_chunk=checkpoint)
         try:
-            if follower is None:
+            if escape is not None:             # solved before the interruption
+                x_new = escape["step_state"]
+                iterations, residual, energy, settled = (escape["newton"][k] for k in (
+                    "iterations", "residual", "energy", "settled"))
+            elif follower is None:
                 result = newton(EquilibriumProblem(model, cons), cons.restrict(guess),
                                 **newton_options)
                 x_new, iterations = cons.expand(result.state), result.iterations
@@ -391,7 +408,21 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
             continue
         extra, kicked, switched = {}, False, None
         if follower is not None:
-            x_kept, extra = follower.after_step(cons, d_new, x_new)
+            kw = {} if escape is None else dict(resume=escape)
+            if on_pending is not None:
+                def escape_checkpoint(chunk, delta=delta, step=step, d_new=d_new, t0=t0,
+                                      failed=failed, failed_s=failed_s, x_step=x_new,
+                                      solved=dict(iterations=iterations, residual=residual,
+                                                  energy=energy, settled=settled)):
+                    chunk = dict(chunk)
+                    on_pending(dict(delta=delta, step=step, retry=False, target=d_new,
+                                    state=chunk.pop("state"), kept_state=chunk.pop("kept_state"),
+                                    step_state=x_step, escape=dict(chunk, newton=solved),
+                                    attempt_s=time.perf_counter() - t0, failed_attempts=failed,
+                                    failed_wall_s=failed_s))
+
+                kw["on_chunk"] = escape_checkpoint
+            x_kept, extra = follower.after_step(cons, d_new, x_new, **kw)
             kicked = x_kept is not x_new
             x_new = x_kept
             energy = extra.pop("energy", energy)

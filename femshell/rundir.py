@@ -145,15 +145,23 @@ class RunDir:
         write_atomic(self.path / "steps.csv", self._csv(self.rows))
         self.clear_pending()             # the work since the last step is this step now
 
+    #: a pending record's states: the attempt's (a checkpoint, a failed slide's last state), and
+    #: in a saddle's escape the converged step's own and the saddle its kick started from
+    PENDING_ARRAYS = ("state", "step_state", "kept_state")
+
     def save_pending(self, record: dict) -> Path:
         """Keep the work since the last converged step (:func:`femshell.path.indent`'s
-        ``on_pending`` record: numbers and an optional ``state`` array) in
+        ``on_pending`` record: numbers and the optional arrays :data:`PENDING_ARRAYS`) in
         ``states/pending.npz``, replacing the one before."""
         record = dict(record)
-        state = record.pop("state", None)
-        arrays = {} if state is None else {"state": np.asarray(state, dtype=float)}
-        if state is not None and not np.all(np.isfinite(arrays["state"])):
-            raise FloatingPointError("the pending state has NaN or Inf; it is not saved")
+        arrays = {}
+        for name in self.PENDING_ARRAYS:
+            value = record.pop(name, None)
+            if value is not None:
+                arrays[name] = np.asarray(value, dtype=float)
+                if not np.all(np.isfinite(arrays[name])):
+                    raise FloatingPointError(f"the pending {name} has NaN or Inf; it is not "
+                                             "saved")
         buf = io.BytesIO()
         np.savez(buf, record=np.array(json.dumps(_jsonable(record))), **arrays)
         path = self.path / "states" / "pending.npz"
@@ -161,13 +169,15 @@ class RunDir:
         return path
 
     def load_pending(self) -> dict | None:
-        """The record :meth:`save_pending` kept (``state`` None without one), or None."""
+        """The record :meth:`save_pending` kept (each of :data:`PENDING_ARRAYS` None without
+        one), or None."""
         path = self.path / "states" / "pending.npz"
         if not path.exists():
             return None
         with np.load(path) as data:
             record = json.loads(str(data["record"]))
-            record["state"] = data["state"] if "state" in data.files else None
+            for name in self.PENDING_ARRAYS:
+                record[name] = data[name] if name in data.files else None
         return record
 
     def clear_pending(self) -> None:

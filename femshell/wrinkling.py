@@ -1220,9 +1220,22 @@ class BranchFollower:
         self._tangent["x"] = x
         return rec
 
-    def after_step(self, cons, delta, x):
+    def after_step(self, cons, delta, x, resume=None, on_chunk=None):
         """Stability of the step's equilibrium ``x`` at depth ``delta``; the onset at the first
-        unstable step; perturbations off a saddle.  Returns ``(x_kept, columns)``."""
+        unstable step; perturbations off a saddle.  Returns ``(x_kept, columns)``.
+
+        Off the axisymmetric branch a kick's slide off a saddle may run for an hour (measured:
+        224 iterations, 66 min at 1.3M dofs, paper-tau944-d5 at 3.37): ``on_chunk(record)``
+        is called at each of its checkpoints (:func:`slide`) with ``record`` = the slide's
+        ``state``, the saddle it started from, ``kept_state`` (None: ``x`` itself), the
+        ``kicks`` so far, the slide's ``done`` and ``start_energy``, the escape's ``energy``,
+        ``saddle_energy``, ``extra`` iterations and the kick's ``imperfection`` ({kind,
+        wave_number}); ``resume`` = such a record goes on from there: the same kicks and
+        iterations follow as without the interruption."""
+        if resume is not None:
+            return self._escape(cons, delta, x, None, resume=resume, on_chunk=on_chunk)
+        if self.axisymmetric:
+            on_chunk = None     # (the onset's bisection and switch are not checkpointed)
         rec = self._check(cons, x)
         unstable = rec["negative_eigenvalues"] > 0 or rec["branch"] != "axisymmetric"
         if self.axisymmetric and not unstable:
@@ -1237,7 +1250,7 @@ class BranchFollower:
                     switched = self._switch_at_onset(delta, onset)
                     if switched is not None:
                         return switched
-        return self._escape(cons, delta, x, rec)
+        return self._escape(cons, delta, x, rec, on_chunk=on_chunk)
 
     def _slide_options(self):
         """Newton options for sliding down from a perturbed saddle (soft modes: >= 100
@@ -1321,25 +1334,51 @@ class BranchFollower:
             self.on_onset(onset)
         return onset
 
-    def _escape(self, cons, delta, x, rec):
-        """Perturb a saddle and slide down, up to ``max_kicks`` times."""
+    def _escape(self, cons, delta, x, rec, resume=None, on_chunk=None):
+        """Perturb a saddle and slide down, up to ``max_kicks`` times (``resume``, ``on_chunk``:
+        see :meth:`after_step`)."""
         problem = EquilibriumProblem(self.model, cons)
-        e0 = e = problem.energy(cons.restrict(x))
-        kicks, extra, x_kept, last = 0, 0, x, None
         options = self._slide_options()
-        neutral = self._neutral(cons, x, rec)
+        if resume is None:
+            e0 = e = problem.energy(cons.restrict(x))
+            kicks, extra, x_kept, last = 0, 0, x, None
+            neutral = self._neutral(cons, x, rec)
+        else:                        # in a kick's slide: its saddle was not neutral
+            e0, e = float(resume["saddle_energy"]), float(resume["energy"])
+            kicks, extra = int(resume["kicks"]) - 1, int(resume["extra"])
+            x_kept = x if resume.get("kept_state") is None else resume["kept_state"]
+            last, neutral = dict(resume["imperfection"]), False
+            rec = self._check(cons, x_kept)
+            log.info("resume: delta %g, kick %d's slide from its checkpoint after %d "
+                     "iterations", delta, kicks + 1, int(resume["done"]))
         while rec["negative_eigenvalues"] > 0 and not neutral and kicks < self.max_kicks:
             kicks += 1
             self._tangent = {}       # the saddle's factorization: not needed past here
-            dx, last = imperfection(self.model, cons, x_kept, self.imperfection,
-                                    self.amplitude * max(delta, 1e-3),
-                                    seed=_kick_seed(self.seed, delta, kicks), radii=self.radii)
+            if resume is None:
+                dx, last = imperfection(self.model, cons, x_kept, self.imperfection,
+                                        self.amplitude * max(delta, 1e-3),
+                                        seed=_kick_seed(self.seed, delta, kicks),
+                                        radii=self.radii)
+                y0, at = cons.restrict(x_kept + dx), {}
+            else:
+                y0 = cons.restrict(resume["state"])
+                at = dict(done=int(resume["done"]), start_energy=float(resume["start_energy"]))
+                resume = None
+            chunk = None
+            if on_chunk is not None:
+                def chunk(y, done, start_energy, kicks=kicks, x_kept=x_kept, e=e, extra=extra,
+                          last=last):
+                    on_chunk(dict(state=cons.expand(y), kept_state=None if x_kept is x
+                                  else x_kept, kicks=kicks, done=done,
+                                  start_energy=start_energy, energy=e, saddle_energy=e0,
+                                  extra=extra, imperfection=dict(
+                                      kind=last["kind"], wave_number=int(last["wave_number"]))))
             try:
-                result = slide(problem, cons.restrict(x_kept + dx), **options)
+                result = slide(problem, y0, on_chunk=chunk, **at, **options)
             except NewtonFailure as err:
                 log.warning("follow: damped Newton from the perturbed saddle at delta %g did "
                             "not converge (%s); keeping the saddle", delta, err)
-                extra += len(err.history) - 1
+                extra += at.get("done", 0) + len(err.history) - 1
                 break
             extra += result.iterations
             x_new = cons.expand(result.state)

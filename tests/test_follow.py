@@ -20,6 +20,10 @@ from femshell.path import indent, indenter_dofs, tangent_predictor
 from femshell.wrinkling import BranchFollower, axisymmetric_newton, slide
 
 
+class _Interrupted(Exception):
+    """A run stopped in the middle (as by SIGTERM)."""
+
+
 def _indented_to(tiny, delta, delta_next):
     """Constraints at ``delta`` and ``delta_next`` and the axisymmetric equilibrium at ``delta``."""
     model, constraints, x_p = tiny
@@ -267,9 +271,6 @@ def test_a_retry_resumes_from_its_pending_record(tiny):
     model, constraints, x_p = tiny
     inner = BranchFollower(model, constraints, x_p)
 
-    class Interrupted(Exception):
-        pass
-
     class Follower:
         def __init__(self, fail_first, stop_in_retry):
             self.seen, self.fail_first, self.stop = [], fail_first, stop_in_retry
@@ -280,16 +281,16 @@ def test_a_retry_resumes_from_its_pending_record(tiny):
                 raise NewtonFailure("as if not converged within the cap", guess, [])
             if retry and self.stop:
                 on_chunk(guess, 7, -1.0)          # a slide's checkpoint, then interrupted
-                raise Interrupted
+                raise _Interrupted
             return inner.solve(cons, guess, **options)
 
-        def after_step(self, cons, delta, x):
+        def after_step(self, cons, delta, x, **kw):
             return inner.after_step(cons, delta, x)
 
     options = dict(initial_step=0.5, rtol=1e-11, max_iter=100)
     reference = indent(model, constraints, x_p, [0.5], follower=Follower(True, False), **options)
     pendings = []
-    with pytest.raises(Interrupted):
+    with pytest.raises(_Interrupted):
         indent(model, constraints, x_p, [0.5], follower=Follower(True, True),
                on_pending=pendings.append, **options)
     failed, checkpoint = pendings
@@ -315,6 +316,131 @@ def test_a_retry_resumes_from_its_pending_record(tiny):
         (r, x), = saved
         assert r["delta"] == reference[0][0]["delta"] == 0.5
         np.testing.assert_allclose(x, reference[0][1], rtol=0, atol=1e-12 * np.abs(x).max())
+
+
+class _Identity:
+    """Constraints with nothing prescribed: the free unknowns are the state."""
+
+    def restrict(self, x):
+        return x
+
+    def expand(self, y):
+        return y
+
+
+@pytest.mark.parametrize("stop_at", [(1, 10), (2, 5)])
+def test_a_kicks_slide_resumes_from_its_checkpoint(monkeypatch, stop_at):
+    # BranchFollower.after_step(on_chunk=, resume=): a kick's slide off a saddle (paper-tau944-d5
+    # at 3.37: 224 iterations, 66 min) hands out checkpoints -- the slide's state, the saddle it
+    # started from, the kicks so far -- and after_step(resume=checkpoint) goes on there: the same
+    # kicks, iterations, state and columns as without the interruption.  On a toy: the energy
+    # sum(y^4)/4 (slides of ~17 iterations in chunks of 5), the stability check scripted -- the
+    # step's state and the first kick's minimum are saddles, the second kick's is a minimum.
+    problem = _Quartic()
+    monkeypatch.setattr(wrinkling, "EquilibriumProblem", lambda model, cons: problem)
+    monkeypatch.setattr(wrinkling, "wave_number", lambda *a, **k: 7)
+
+    def kick(model, cons, x, kind, amplitude, seed=0, radii=None, mode=None):
+        dx = amplitude * np.random.default_rng(seed).uniform(-1.0, 1.0, 3)
+        return dx, dict(kind=kind, wave_number=7, amplitude=amplitude)
+    monkeypatch.setattr(wrinkling, "imperfection", kick)
+    x0 = np.array([0.01, 0.0, -0.02])
+    checked, saddles = [], [x0]
+
+    def follower(first_pass=False):
+        f = BranchFollower.__new__(BranchFollower)
+        f.__dict__.update(model=None, axisymmetric=False, max_kicks=3, imperfection="random",
+                          amplitude=1.0, seed=0, radii=None, newton_options={}, _tangent={})
+
+        def check(cons, x):
+            checked.append(x)
+            saddle = (len(checked) <= 2 if first_pass
+                      else any(np.array_equal(x, s) for s in saddles))
+            return dict(negative_eigenvalues=int(saddle), asymmetry=1.0,
+                        branch="left axisymmetric")
+        f._check = check
+        f._neutral = lambda cons, x, rec: False
+        f._slide_options = lambda: dict(max_iter=5, rtol=1e-9)
+        return f
+
+    checkpoints = []
+    x_ref, out_ref = follower(first_pass=True).after_step(
+        _Identity(), 1.0, x0, on_chunk=checkpoints.append)
+    saddles.append(checked[1])                    # the first kick's minimum: a saddle
+    assert out_ref["kicks"] == 2 and out_ref["minimum"] and out_ref["perturbed"]
+    assert [c["kicks"] for c in checkpoints].count(1) >= 2 <= [c["kicks"] for c in
+                                                                checkpoints].count(2)
+    assert all(c["kept_state"] is None for c in checkpoints if c["kicks"] == 1)
+    assert all(np.array_equal(c["kept_state"], saddles[1]) for c in checkpoints
+               if c["kicks"] == 2)
+
+    def stop(c):
+        if (c["kicks"], c["done"]) == stop_at:
+            raise _Interrupted(c)
+    with pytest.raises(_Interrupted) as cut:
+        follower().after_step(_Identity(), 1.0, x0, on_chunk=stop)
+    record, = cut.value.args
+    resumed_checkpoints = []
+    x, out = follower().after_step(_Identity(), 1.0, x0, resume=record,
+                                   on_chunk=resumed_checkpoints.append)
+    np.testing.assert_array_equal(x, x_ref)
+    assert out == out_ref
+    assert [(c["kicks"], c["done"]) for c in resumed_checkpoints] == [
+        (c["kicks"], c["done"]) for c in checkpoints][-len(resumed_checkpoints):]
+
+
+def test_indent_resumes_a_saddles_escape_without_solving_the_step_again(tiny):
+    # femshell.path.indent: a checkpoint of the follower's escape from a converged step's saddle
+    # goes to on_pending with the step's own state and Newton numbers; with start["pending"] =
+    # that record the path does not solve the step again but hands the escape its checkpoint,
+    # and the step's record carries the numbers of the solve before the interruption.
+    model, constraints, x_p = tiny
+    inner = BranchFollower(model, constraints, x_p)
+
+    class Follower:
+        def __init__(self, stop):
+            self.solved, self.resumed, self.stop = [], [], stop
+
+        def solve(self, cons, guess, **options):
+            out = inner.solve(cons, guess, **options)
+            self.solved.append(out)
+            return out
+
+        def after_step(self, cons, delta, x, resume=None, on_chunk=None):
+            self.resumed.append(resume)
+            if self.stop:
+                on_chunk(dict(state=0.5 * x, kept_state=None, kicks=1, done=100,
+                              start_energy=-1.0, energy=-0.5, saddle_energy=-0.5, extra=0,
+                              imperfection=dict(kind="random", wave_number=7)))
+                raise _Interrupted
+            x_kept, out = inner.after_step(cons, delta, x)
+            return x_kept, dict(out, extra_iterations=123 if resume else 0)
+
+    options = dict(initial_step=0.5, rtol=1e-11, max_iter=100)
+    pendings, first = [], Follower(stop=True)
+    with pytest.raises(_Interrupted):
+        indent(model, constraints, x_p, [0.5], follower=first, on_pending=pendings.append,
+               **options)
+    pending, = pendings
+    (x_step, iterations, residual, energy, settled), = first.solved
+    assert pending["target"] == 0.5 and pending["delta"] == 0.0 and not pending["retry"]
+    np.testing.assert_array_equal(pending["step_state"], x_step)
+    np.testing.assert_array_equal(pending["state"], 0.5 * x_step)
+    assert pending["kept_state"] is None and pending["escape"]["kicks"] == 1
+    assert pending["escape"]["newton"] == dict(iterations=iterations, residual=residual,
+                                               energy=energy, settled=settled)
+    again, records = Follower(stop=False), []
+    saved = indent(model, constraints, x_p, [0.5], follower=again, on_step=lambda r, x:
+                   records.append(r), start=dict(delta=0.0, state=x_p, step=0.5,
+                                                 pending=pending), **options)
+    assert again.solved == []                      # the step was not solved again
+    resume, = again.resumed
+    assert resume["done"] == 100 and resume["kicks"] == 1
+    np.testing.assert_array_equal(resume["state"], 0.5 * x_step)
+    (r, x), = saved
+    assert r["delta"] == 0.5 and r["newton_iterations"] == iterations + 123
+    assert r["residual"] == residual and r["settled_iterations"] == settled
+    np.testing.assert_array_equal(x, x_step)
 
 
 def test_slide_stops_when_a_chunk_made_no_progress(monkeypatch):

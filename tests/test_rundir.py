@@ -55,7 +55,8 @@ def test_pending_work_round_trips_and_a_converged_step_clears_it(tmp_path):
     run.save_pending(dict(delta=0.1, step=0.025, retry=False, state=None, failed_attempts=1,
                           failed_wall_s=3.5))
     assert RunDir(tmp_path / "out", scene(), resume=True).load_pending() == dict(
-        delta=0.1, step=0.025, retry=False, state=None, failed_attempts=1, failed_wall_s=3.5)
+        delta=0.1, step=0.025, retry=False, state=None, step_state=None, kept_state=None,
+        failed_attempts=1, failed_wall_s=3.5)
     x = np.array([0.1, 1.0 / 3.0, -2.0])
     run.save_pending(dict(delta=0.1, step=0.025, retry=True, target=0.125, state=x, done=100,
                           start_energy=-5.21542306552, attempt_s=1.0, failed_attempts=1,
@@ -63,8 +64,23 @@ def test_pending_work_round_trips_and_a_converged_step_clears_it(tmp_path):
     got = run.load_pending()
     np.testing.assert_array_equal(got.pop("state"), x)
     assert got["target"] == 0.125 and got["done"] == 100 and got["start_energy"] == -5.21542306552
+    # a saddle's escape: the converged step's state, the kick's saddle, the nested record
+    run.save_pending(dict(delta=0.1, step=0.025, retry=False, target=0.125, state=x,
+                          step_state=2 * x, kept_state=None, attempt_s=9.0, failed_attempts=0,
+                          failed_wall_s=0.0, escape=dict(kicks=2, done=100, energy=-1.5,
+                                                         imperfection=dict(kind="random",
+                                                                           wave_number=41),
+                                                         newton=dict(iterations=7,
+                                                                     residual=2e-11))))
+    got = run.load_pending()
+    np.testing.assert_array_equal(got.pop("step_state"), 2 * x)
+    assert got.pop("kept_state") is None
+    assert got["escape"]["imperfection"] == dict(kind="random", wave_number=41)
+    assert got["escape"]["newton"] == dict(iterations=7, residual=2e-11)
     with pytest.raises(FloatingPointError, match="NaN"):
         run.save_pending(dict(delta=0.1, state=np.array([np.nan])))
+    with pytest.raises(FloatingPointError, match="step_state"):
+        run.save_pending(dict(delta=0.1, state=x, step_state=np.array([np.inf])))
     run.add_step({"stage": "indent", "delta": 0.125}, state=x)
     assert run.load_pending() is None
     assert not list((tmp_path / "out" / "states").glob(".*"))
