@@ -1,4 +1,5 @@
-"""Command line: ``femshell run [SCENE] [--out DIR] [--resume]``, ``femshell render DIR``, ...
+"""Command line: ``femshell run [SCENE] [--out DIR] [--resume]``, ``femshell render DIR``,
+``femshell status DIR``, ...
 
 Every error a user can cause (a bad scene, an output folder in use, a step that does not converge)
 ends with one clear line on stderr and a non-zero exit code, never a traceback; whatever was already
@@ -15,7 +16,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .rundir import RunDirError, write_atomic
+from .rundir import RunDirError, read_summary, write_atomic
 from .scene import SceneError, default_scene_path, load_scene, packaged_scenes, scene_to_toml
 
 EXIT_USAGE = 2
@@ -58,18 +59,7 @@ def _cmd_run(args) -> int:
 
 def _run_folder(arg: str) -> tuple[Path, dict]:
     """The run folder ``arg`` and its summary; :class:`RunDirError` if it is not a run's folder."""
-    run_dir = Path(arg)
-    path = run_dir / "summary.json"
-    if not path.is_file():
-        what = "does not exist" if not run_dir.exists() else "has no summary.json"
-        raise RunDirError(f"{str(run_dir)!r} is not a run folder: it {what}; give the --out "
-                          "folder of a `femshell run`")
-    try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
-    except ValueError as err:
-        raise RunDirError(f"{str(path)!r} is not valid JSON ({err}): the run folder is damaged; "
-                          "rerun the scene with --overwrite") from err
-    return run_dir, summary
+    return Path(arg), read_summary(arg)
 
 
 def _renders(run_dir: Path) -> list[Path]:
@@ -136,6 +126,14 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _cmd_status(args) -> int:
+    """Where the run in DIR is (it may be running)."""
+    from .progress import describe_progress, run_progress
+
+    sys.stdout.write(describe_progress(run_progress(args.dir, last=args.steps)))
+    return 0
+
+
 def _cmd_check(args) -> int:
     scene = load_scene(_resolve_scene_path(args.scene))
     sys.stdout.write(scene_to_toml(scene))
@@ -178,6 +176,17 @@ def build_parser() -> argparse.ArgumentParser:
     only.add_argument("--figures-only", action="store_true", help="write the figures only")
     only.add_argument("--renders-only", action="store_true", help="write the renders only")
     render.set_defaults(func=_cmd_render)
+
+    status = sub.add_parser(
+        "status", help="where a run is: depth, cost, onset, the attempt in progress",
+        description="Read the run folder DIR (summary.json, steps.csv, states/pending.npz) and "
+                    "print where the run is: the depth reached and the cost so far, the onset, "
+                    "the work since the last converged step, the pace of the last steps and a "
+                    "table of them.  Only reads: safe while the run goes on.")
+    status.add_argument("dir", metavar="DIR", help="a run folder (the --out of femshell run)")
+    status.add_argument("--steps", type=int, default=5, metavar="N",
+                        help="the last N indentation steps in the table and the pace (default 5)")
+    status.set_defaults(func=_cmd_status)
 
     check = sub.add_parser("check", help="validate a scene and print it with every default")
     check.add_argument("scene", nargs="?", help="scene file (TOML) or packaged scene name")

@@ -86,6 +86,10 @@ NEUTRAL_STOP_AFTER = 10
 #: line search and to the stagnation stop (and to :func:`femshell.wrinkling.slide`'s progress test).
 ENERGY_ROUND_OFF = 1e3 * np.finfo(float).eps
 
+#: Default ``rtol_stagnation``: the scaled residual accepted where a step stagnates at round-off
+#: (also what :meth:`NewtonResult.settled` times a step by, in :func:`femshell.path.indent`).
+RTOL_STAGNATION = 1e-6
+
 
 @dataclass
 class NewtonResult:
@@ -203,7 +207,7 @@ def _without_neutral_mode(K, cache, p):
     return q
 
 
-def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50,
+def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=RTOL_STAGNATION, max_iter=50,
            neutral_stop_after=NEUTRAL_STOP_AFTER,
            mu0=1e-4, mu_min=1e-8, mu_max=1e8, armijo=1e-4, min_alpha=2.0 ** -20,
            reuse=None, reuse_cache=None, shift_rule=None):
@@ -220,7 +224,7 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=1e-6, max_iter=50
         Tolerance on the scaled residual ``‖R_y‖₂ / R_ref``.
     stol : float, default 1e-12
         Relative step-size tolerance ``‖Δy‖_∞ / (1 + ‖y‖_∞)`` (with ``rtol_stagnation``).
-    rtol_stagnation : float, default 1e-6
+    rtol_stagnation : float, default :data:`RTOL_STAGNATION` (1e-6)
         Scaled residual accepted when the step has stagnated at round-off.
     max_iter : int, default 50
     neutral_stop_after : int, default :data:`NEUTRAL_STOP_AFTER`

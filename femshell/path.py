@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .model import EquilibriumProblem
-from .newton import NewtonFailure, newton
+from .newton import RTOL_STAGNATION, NewtonFailure, newton
 
 __all__ = ["PressurizedState", "pressurize", "PathFailure", "indenter_dofs", "indent"]
 
@@ -384,7 +384,7 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
                                 **newton_options)
                 x_new, iterations = cons.expand(result.state), result.iterations
                 residual, energy = result.residual, result.energy
-                settled = result.settled(newton_options.get("rtol_stagnation", 1e-6))
+                settled = result.settled(newton_options.get("rtol_stagnation", RTOL_STAGNATION))
             else:
                 x_new, iterations, residual, energy, settled = follower.solve(
                     cons, guess, retry=retry, **options)

@@ -49,6 +49,22 @@ def write_atomic(path: Path, data: str | bytes) -> None:
         raise
 
 
+def read_summary(run_dir) -> dict:
+    """The ``summary.json`` of the run folder ``run_dir``; :class:`RunDirError` if it is not a
+    run's folder or the file is damaged."""
+    run_dir = Path(run_dir)
+    path = run_dir / "summary.json"
+    if not path.is_file():
+        what = "does not exist" if not run_dir.exists() else "has no summary.json"
+        raise RunDirError(f"{str(run_dir)!r} is not a run folder: it {what}; give the --out "
+                          "folder of a `femshell run`")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as err:
+        raise RunDirError(f"{str(path)!r} is not valid JSON ({err}): the run folder is damaged; "
+                          "rerun the scene with --overwrite") from err
+
+
 def _jsonable(value, drop=()):
     """``value`` with numpy scalars/arrays as Python numbers/lists and non-finite floats as None;
     dict keys in ``drop`` left out (at every depth)."""

@@ -68,7 +68,7 @@ import numpy as np
 
 from .linalg import factorize
 from .model import EquilibriumProblem
-from .newton import ENERGY_ROUND_OFF, NewtonFailure, newton
+from .newton import ENERGY_ROUND_OFF, RTOL_STAGNATION, NewtonFailure, newton
 from .path import indent, indenter_dofs
 from .stability import lowest_eigenpairs, nearest_eigenpair
 
@@ -1202,7 +1202,7 @@ class BranchFollower:
                 raise
         else:
             result = newton(problem, cons.restrict(guess), **newton_options)
-        settled = result.settled(newton_options.get("rtol_stagnation", 1e-6))
+        settled = result.settled(newton_options.get("rtol_stagnation", RTOL_STAGNATION))
         return (cons.expand(result.state), result.iterations, result.residual, result.energy,
                 settled)
 
