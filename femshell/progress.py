@@ -84,7 +84,9 @@ def run_progress(run_dir, last: int = 5) -> dict:
         ``pressurize`` and ``indent`` (counts: ``steps``, ``newton``, ``factorizations``,
         ``wall_s``, ``failed_attempts``, ``failed_wall_s``), ``delta`` (the last converged
         depth, 0 before the indentation), ``onset`` (the summary's), ``steps`` (the last
-        ``last`` indentation rows), ``pending`` (:func:`pending_attempt`, or None), ``pace``
+        ``last`` indentation rows), ``pending`` (:func:`pending_attempt`, or None),
+        ``wrinkles`` (per saved depth of ``wrinkles.csv``: ``rings``, ``wrinkled`` rings, their
+        ``zone`` (innermost, outermost radius) and the wave numbers ``m`` counted), ``pace``
         (delta per second over those steps, failed attempts included), ``idle_s`` (seconds
         since ``steps.csv`` was last written).
 
@@ -121,6 +123,15 @@ def run_progress(run_dir, last: int = 5) -> dict:
             pace = (float(tail[-1]["delta"]) - before) / spent
     pending = read_pending(run_dir)
     parameters = summary.get("parameters", {})
+    wrinkles = {}
+    if (run_dir / "wrinkles.csv").is_file():
+        from .figures import _wrinkled_rows, read_wrinkles
+
+        for delta, columns in read_wrinkles(run_dir / "wrinkles.csv").items():
+            rho, m, _ = _wrinkled_rows(columns)
+            wrinkles[delta] = dict(rings=len(columns["rho"]), wrinkled=len(rho),
+                                   zone=(float(rho[0]), float(rho[-1])) if len(rho) else None,
+                                   m=sorted({int(v) for v in m}))
     return dict(
         scene=summary.get("scene"), status=summary.get("status"),
         machine=summary.get("machine", {}), depths=list(parameters.get("depths", [])),
@@ -128,6 +139,7 @@ def run_progress(run_dir, last: int = 5) -> dict:
         pressurize=stages["pressurize"], indent=stages["indent"],
         delta=float(indent[-1]["delta"]) if indent else 0.0, onset=summary.get("onset"),
         steps=tail, pending=None if pending is None else pending_attempt(pending), pace=pace,
+        wrinkles=wrinkles,
         idle_s=time.time() - steps.stat().st_mtime if steps.is_file() else None,
         error=summary.get("error"))
 
@@ -140,6 +152,8 @@ def _cell(row, column, fmt):
 
 
 def _hours(seconds):
+    if seconds < 60:
+        return f"{seconds:.0f} s"
     return f"{seconds / 3600:.2f} h" if seconds >= 3600 else f"{seconds / 60:.1f} min"
 
 
@@ -175,6 +189,14 @@ def describe_progress(progress: dict) -> str:
     if onset:
         lines.append(f"  onset: delta_c = {onset.get('delta_c', float('nan')):.6g}, "
                      f"m_c = {onset.get('m_c')}")
+    for delta, w in p["wrinkles"].items():
+        if w["wrinkled"]:
+            m = w["m"] if len(w["m"]) <= 6 else w["m"][:3] + ["..."] + w["m"][-2:]
+            lines.append(f"  delta = {delta:g}: wrinkles on {w['wrinkled']} of {w['rings']} rings, "
+                         f"{w['zone'][0]:.3g} < rho < {w['zone'][1]:.3g}, m = "
+                         f"{', '.join(str(v) for v in m)}")
+        else:
+            lines.append(f"  delta = {delta:g}: no wrinkled ring of {w['rings']}")
     if p["pending"]:
         lines.append(f"  since the last converged step: {p['pending']}")
     if p["pace"] and depths and p["delta"] < depths[-1]:

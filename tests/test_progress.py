@@ -56,8 +56,14 @@ def test_status_prints_the_attempt_in_progress(tmp_path, capsys):
     run.save_pending(dict(delta=1.5, step=0.125, retry=True, target=1.625, state=np.ones(3),
                           done=200, start_energy=-1.0, attempt_s=1800.0, failed_attempts=1,
                           failed_wall_s=600.0))
+    (run.path / "wrinkles.csv").write_text(
+        "delta,rho,m,m_err,wrinkled\n"
+        "1.0,0.3,0,0,False\n1.0,0.5,20,0,True\n1.0,0.9,20,1,True\n1.0,1.4,40,2,True\n"
+        "2.0,0.3,0,0,False\n2.0,0.5,0,0,False\n")
     assert main(["status", str(run.path), "--steps", "2"]) == 0
     out = capsys.readouterr().out
+    assert "delta = 1: wrinkles on 3 of 4 rings, 0.5 < rho < 1.4, m = 20, 40" in out
+    assert "delta = 2: no wrinkled ring of 2" in out
     assert "t: running (test cpu, MKL_NUM_THREADS=1)" in out
     assert "depths 1, 2, 3; saved 1 (1 of 3)" in out
     assert "indentation: 4 steps, 55 Newton iterations, 55 factorizations, 6.7 min + 1.7 min in " \
