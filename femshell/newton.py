@@ -10,7 +10,10 @@ each iteration
    matrix is factorized symmetrically equilibrated, ``S K S + μ I`` with ``S = D^{-1/2}`` (same
    inertia; without it PARDISO perturbs pivots of the Argyris tangent at tau = 1e4);
 2. backtracks (Armijo) on the energy along the step, and where the energy is flat to round-off
-   (near convergence its changes are ``O(‖R‖²)``) accepts on a decrease of the residual norm;
+   (near convergence its changes are ``O(‖R‖²)``) accepts on a decrease of the residual norm --
+   flat: it changed by less than ``1e3 eps |E|``, or the step is unshifted, the quadratic model
+   predicts a change below that and the energy changed by at most :data:`NOISE_CEILING` times
+   it (evaluation noise: measured 8x ``1e3 eps |E|`` at ``E = 2950``);
 3. lowers the shift after each accepted step (``shift_rule="decade"``: ``μ ← μ / 10``, to 0
    below ``mu_min``); the next iteration starts from that shift -- unless this iteration had to
    raise it (the tangent was indefinite at the lower shift), then the next one starts at the same
@@ -85,6 +88,14 @@ NEUTRAL_STOP_AFTER = 10
 #: Relative round-off of the energy (times ``max(1, |E|)``): changes below it are flat to the
 #: line search and to the stagnation stop (and to :func:`femshell.wrinkling.slide`'s progress test).
 ENERGY_ROUND_OFF = 1e3 * np.finfo(float).eps
+
+#: How far above ``1e3 eps |E|`` an energy change still counts as round-off noise when the
+#: quadratic model predicts less than that (the line search then goes by the residual).  Measured
+#: on a tau = 3000 cap indented to delta = 39 (592 triangles, no follower, E = 2950): the full
+#: Newton step from a scaled residual of 6.8e-6 lands at 1.8e-9, the model's decrease 9e-11, but
+#: the energy evaluates 5e-9 *higher* (8x its 6.5e-10 round-off estimate); the line search
+#: backtracked to steps of 1e-3 and crawled 33 iterations at 6.8e-6 to the 40-iteration cap.
+NOISE_CEILING = 100.0
 
 #: Default ``rtol_stagnation``: the scaled residual accepted where a step stagnates at round-off
 #: (also what :meth:`NewtonResult.settled` times a step by, in :func:`femshell.path.indent`).
@@ -358,7 +369,13 @@ def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=RTOL_STAGNATION, 
                 (p, step, slope), dropped = full, False
             y_try = y + alpha * p
             e_try = problem.energy(y_try)
-            flat = abs(e_try - energy) <= flat_tol * max(1.0, abs(energy))
+            change, round_off = abs(e_try - energy), flat_tol * max(1.0, abs(energy))
+            # flat: the energy cannot tell this step from none -- it changed by less than its
+            # round-off, or (unshifted) the quadratic model says it should change by less than
+            # that and what it did change is within NOISE_CEILING of it: round-off noise (the
+            # step is then taken only if it lowers the residual)
+            flat = change <= round_off or (mu == 0.0 and -alpha * slope <= round_off
+                                           and change <= NOISE_CEILING * round_off)
             if not np.isfinite(e_try):       # NaN/Inf energy: never a candidate, backtrack
                 alpha *= 0.5
                 if alpha < min_alpha:

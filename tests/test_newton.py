@@ -318,3 +318,39 @@ def test_newton_takes_the_step_without_the_neutral_mode_where_it_lands_on_an_equ
     assert result.residual == pytest.approx(A * 0.9 ** 3, rel=1e-6)
     with pytest.raises(NewtonFailure):           # without the rule: w crawls (2/3 per step)
         newton(problem, y0, rtol=1e-16, max_iter=5, neutral_stop_after=10)
+
+
+class NoisyBowl:
+    """``E = C + |y - 1|² / 2`` with ``C = 3000`` and round-off-like noise: the energy evaluates
+    ``5e-9`` higher within ``5e-6`` of the minimum (8x the ``1e3 eps |E|`` = 6.7e-10 that Newton
+    takes for the energy's round-off, as measured on a tau = 3000 cap at delta = 39, E = 2950);
+    gradient and Hessian exact."""
+
+    residual_scale = 1.0
+
+    def energy(self, y):
+        noise = 5e-9 if np.linalg.norm(y - 1.0) < 5e-6 else 0.0
+        return 3000.0 + 0.5 * float(np.sum((y - 1.0) ** 2)) + noise
+
+    def gradient(self, y):
+        return y - 1.0
+
+    def hessian(self, y):
+        return sp.identity(y.size, format="csr")
+
+
+def test_newton_goes_by_the_residual_where_the_energy_change_is_round_off_noise(monkeypatch):
+    # From a scaled residual of 1e-5 the full Newton step lands on the minimum; the quadratic
+    # model's decrease (5e-11) is below the energy's round-off, but the energy evaluates 5e-9
+    # higher there.  With femshell.newton.NOISE_CEILING the step counts as flat and is taken on
+    # the residual (one iteration); taking the noise for a real increase, the line search
+    # halves the step (to a residual of 5e-6, just outside the noise), crawls, and finds no step
+    # it can take above rtol_stagnation: a failure (measured: a 40-iteration crawl).
+    from femshell import newton as newton_module
+
+    y0 = 1.0 + np.array([6e-6, -8e-6])            # |R| = 1e-5
+    result = newton(NoisyBowl(), y0, rtol=1e-9)
+    assert result.iterations == 1 and result.residual <= 1e-15
+    monkeypatch.setattr(newton_module, "NOISE_CEILING", 1.0)
+    with pytest.raises(NewtonFailure, match="line search failed"):
+        newton(NoisyBowl(), y0, rtol=1e-9, max_iter=40)

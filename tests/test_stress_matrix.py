@@ -3,7 +3,8 @@
 The slow tests run a handful of representative extreme cells through the library path
 (pressurize, indent) with the matrix's instruments: each must converge, compute no NaN/Inf into a
 state, never raise the energy over an accepted Newton step beyond the line search's round-off
-band (1e3 eps, relative to max(1, |E|)), meet its Newton tolerance at every step (no round-off
+band (1e3 eps, relative to max(1, |E|); NOISE_CEILING times that where Newton's quadratic model
+predicted a change below it: evaluation noise), meet its Newton tolerance at every step (no round-off
 stagnation exit), factorize without PARDISO perturbed pivots, and match the 1D axisymmetric
 solver's force before the wrinkling threshold (delta <= 2 < delta_c) within a measured bound
 (numbers in each test; validation/reports/stress_matrix/report.md has the full table).
@@ -32,7 +33,7 @@ def assert_healthy(row, sm, force_tol, pre_threshold=2.0):
     ``force_tol`` of 1D at every saved depth <= ``pre_threshold``; returns those differences."""
     assert row["status"] == "converged", row["message"]
     assert row["finite"], row["nonfinite"]
-    assert row["max_rel_energy_rise"] <= sm.ROUNDOFF_BAND, row["max_rel_energy_rise"]
+    assert row["max_rel_energy_rise"] <= sm.NOISE_BAND, row["max_rel_energy_rise"]
     assert row["energy_monotone"]
     assert row["stagnation_exits"] == 0 and row["max_final_residual"] <= row["tol"]
     assert row["perturbed_factorizations"] == 0

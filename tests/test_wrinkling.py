@@ -159,13 +159,18 @@ def test_small_cap_onset_and_branch_switch():
     dofs, s = indenter_dofs(model)
     delta = onset.mode_delta
     cons = constraints.with_prescribed(dofs, x_p[dofs] - delta * s[dofs])
-    # mode injection (measured: 14 Newton iterations, energy drop 1.005e-9 of |E| = 8.94, m = 12,
-    # a minimum, wrinkle amplitude 1.0e-3) and a random seed (111 iterations, the same
-    # energy drop to 4 digits, m = 12, a minimum)
+    # mode injection and a random seed.  Measured 2026-12-18 (onset 3.55880, m_c = 12): both
+    # minima with m = 12 (the saddle they start from has 2 negative eigenvalues), 15 and 13
+    # Newton iterations, energy drops 4.0e-12 and 1.6e-13 -- at the energy's round-off (1e3 eps
+    # |E| = 2.0e-12 at |E| = 8.905), since the bisection now ends this close to the onset (an
+    # earlier session measured 1.005e-9 from a switch depth further past it); with newton's
+    # noise rule 8.2e-13 and -4.8e-13, the same states to round-off.  So the drop is asserted
+    # not to be a rise beyond round-off; that the state left the saddle, the inertia says.
     results = [switch_branch(model, cons, onset.state, how, amplitude=1e-2 * delta)[1]
                for how in (onset.mode, 1)]
     for info in results:
-        assert info["wrinkled"] and info["energy_drop"] > 0
+        round_off = 1e3 * np.finfo(float).eps * abs(info["energy"])
+        assert info["wrinkled"] and info["energy_drop"] > -round_off
         assert abs(info["wave_number"] - onset.m_c) <= 1
         assert info["minimum"] == (info["negative_eigenvalues"] == 0)
     assert results[0]["minimum"] and results[1]["minimum"]

@@ -63,10 +63,14 @@ from pathlib import Path
 
 import numpy as np
 
+from femshell.newton import NOISE_CEILING
+
 CAP = 0.8 / 0.05345224838248488      # L / l_p of the paper's cap at 1 kPa (14.967)
 PUNCH = 0.005 / 0.05345224838248488  # the 5 mm flat punch (0.0935 l_p)
 EPS = np.finfo(float).eps
-ROUNDOFF_BAND = 1e3 * EPS            # femshell.newton accepts a "flat" energy change within this
+ROUNDOFF_BAND = 1e3 * EPS            # femshell.newton accepts a "flat" energy change within this,
+# and up to NOISE_CEILING times it where its quadratic model predicts a change below it (noise)
+NOISE_BAND = NOISE_CEILING * ROUNDOFF_BAND
 OUT = Path(__file__).resolve().parent / "reports" / "stress_matrix"
 
 
@@ -281,7 +285,7 @@ class Instruments:
                     newton_iterations=self.iterations, failed_iterations=self.failed_iterations,
                     max_rel_energy_rise=None if self.max_rise == -math.inf else self.max_rise,
                     energy_rise_steps=self.rise_steps,
-                    energy_monotone=bool(self.max_rise <= ROUNDOFF_BAND),
+                    energy_monotone=bool(self.max_rise <= NOISE_BAND),
                     max_final_residual=self.max_final_residual,
                     stagnation_exits=self.stagnation_exits, max_shift=self.max_shift,
                     factorizations=self.factorizations,
@@ -534,7 +538,8 @@ def markdown(rows, tol_rows, meta):
              "initial_step 0.25, min_step 1e-4) unless stated.", "",
              "Columns: **it** accepted Newton iterations (+ those of failed attempts), **rise** "
              "the largest relative energy rise over an accepted Newton step "
-             f"(must be <= the line search's round-off band 1e3 eps = {ROUNDOFF_BAND:.1e}; "
+             f"(must be <= the line search's round-off band 1e3 eps = {ROUNDOFF_BAND:.1e}, or "
+             f"{NOISE_BAND:.1e} where its quadratic model predicted less than that; "
              "negative = the energy always fell), **fin** no NaN/Inf in any state, energy, "
              "residual or force, **res** the largest final scaled residual of a converged solve, "
              "**pp** factorizations with PARDISO perturbed pivots, **k1(SKS)** / **k1(K)** "
