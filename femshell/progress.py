@@ -11,13 +11,12 @@ pace of the last steps.  It never writes, so it may be called while the run goes
 from __future__ import annotations
 
 import csv
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .rundir import read_summary
+from .rundir import read_pending, read_summary
 
 #: columns of the last steps' table, in this order, where the run has them
 STEP_TABLE = (("step", "step", "d"), ("delta", "delta", ".6g"), ("newton", "newton_iterations", "d"),
@@ -37,16 +36,6 @@ def _number(value):
 
 def _truthy(value) -> bool:
     return str(value) in ("True", "true", "1")
-
-
-def read_pending(run_dir) -> dict | None:
-    """The record of ``states/pending.npz`` (its numbers only; the states stay on disk), or
-    None."""
-    path = Path(run_dir) / "states" / "pending.npz"
-    if not path.is_file():
-        return None
-    with np.load(path) as data:
-        return json.loads(str(data["record"]))
 
 
 def pending_attempt(record: dict) -> str:
@@ -121,7 +110,7 @@ def run_progress(run_dir, last: int = 5) -> dict:
                       + np.nansum([_number(r.get("failed_wall_s")) for r in tail]))
         if spent > 0:
             pace = (float(tail[-1]["delta"]) - before) / spent
-    pending = read_pending(run_dir)
+    pending = read_pending(run_dir, states=False)
     parameters = summary.get("parameters", {})
     wrinkles = {}
     if (run_dir / "wrinkles.csv").is_file():

@@ -65,6 +65,25 @@ def read_summary(run_dir) -> dict:
                           "rerun the scene with --overwrite") from err
 
 
+#: a pending record's states: the attempt's (a checkpoint, a failed slide's last state), and in a
+#: saddle's escape the converged step's own and the saddle its kick started from
+PENDING_ARRAYS = ("state", "step_state", "kept_state")
+
+
+def read_pending(run_dir, states: bool = True) -> dict | None:
+    """The record of ``run_dir/states/pending.npz`` (:meth:`RunDir.save_pending`), or None;
+    with ``states`` each of :data:`PENDING_ARRAYS` too (None without one)."""
+    path = Path(run_dir) / "states" / "pending.npz"
+    if not path.is_file():
+        return None
+    with np.load(path) as data:
+        record = json.loads(str(data["record"]))
+        if states:
+            for name in PENDING_ARRAYS:
+                record[name] = data[name] if name in data.files else None
+    return record
+
+
 def _jsonable(value, drop=()):
     """``value`` with numpy scalars/arrays as Python numbers/lists and non-finite floats as None;
     dict keys in ``drop`` left out (at every depth)."""
@@ -161,9 +180,7 @@ class RunDir:
         write_atomic(self.path / "steps.csv", self._csv(self.rows))
         self.clear_pending()             # the work since the last step is this step now
 
-    #: a pending record's states: the attempt's (a checkpoint, a failed slide's last state), and
-    #: in a saddle's escape the converged step's own and the saddle its kick started from
-    PENDING_ARRAYS = ("state", "step_state", "kept_state")
+    PENDING_ARRAYS = PENDING_ARRAYS
 
     def save_pending(self, record: dict) -> Path:
         """Keep the work since the last converged step (:func:`femshell.path.indent`'s
@@ -186,15 +203,8 @@ class RunDir:
 
     def load_pending(self) -> dict | None:
         """The record :meth:`save_pending` kept (each of :data:`PENDING_ARRAYS` None without
-        one), or None."""
-        path = self.path / "states" / "pending.npz"
-        if not path.exists():
-            return None
-        with np.load(path) as data:
-            record = json.loads(str(data["record"]))
-            for name in self.PENDING_ARRAYS:
-                record[name] = data[name] if name in data.files else None
-        return record
+        one), or None (:func:`read_pending`)."""
+        return read_pending(self.path)
 
     def clear_pending(self) -> None:
         path = self.path / "states" / "pending.npz"
