@@ -31,7 +31,7 @@ import skfem  # noqa: E402
 from skfem import Basis, BilinearForm, ElementTriArgyris, MeshTri  # noqa: E402
 from skfem.helpers import dd, ddot  # noqa: E402
 
-from femshell.argyris import ElementTriArgyrisAffine  # noqa: E402
+from femshell.fem.argyris import ElementTriArgyrisAffine  # noqa: E402
 
 SKFEM_LIMIT = 60.0  # seconds for one skfem Basis construction
 REPEATS = 3

@@ -1,4 +1,4 @@
-"""Benchmark the membrane residual + tangent: the model's skfem forms vs :mod:`femshell.assembly`.
+"""Benchmark the membrane residual + tangent: the model's skfem forms vs :mod:`femshell.fem.assembly`.
 
 For Morley + vector P2 (the default model) on disk meshes of about ``--triangles`` triangles the
 script times, as the median of ``--repeat`` runs (the skfem path once above
@@ -37,8 +37,8 @@ import numpy as np
 import scipy
 import skfem
 
-from femshell.assembly import MembraneAssembler
-from femshell.model import ShellModel
+from femshell.fem.assembly import MembraneAssembler
+from femshell.fem.model import ShellModel
 
 RESULTS = Path(__file__).resolve().parent / "results" / "assembly.json"
 
@@ -63,7 +63,7 @@ def disk_mesh(triangles, radius=10.0):
 
 def kernel_flops(n_s=6, n_j=3, n_q=3):
     """Floating-point operations per element of ``residual_and_tangent`` on the P1 fast path
-    (as written in :mod:`femshell.assembly`; a multiply-add counts 2).
+    (as written in :mod:`femshell.fem.assembly`; a multiply-add counts 2).
 
     ``n_s`` scalar in-plane functions (6 for P2), ``n_j`` membrane-W functions (3), ``n_q``
     quadrature points (3 at order 2).

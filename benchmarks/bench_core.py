@@ -35,7 +35,7 @@ def _median(fn, repeat):
 def _mesh_for(triangles):
     """The polar default-cap mesh whose size is nearest ``triangles`` (varying level, m_max and
     sectors per wavelength): 20.4k, 86.8k, 360.7k triangles for the default sizes."""
-    from femshell.mesh import polar_mesh, recipe_for
+    from femshell.fem.mesh import polar_mesh, recipe_for
 
     best = None
     for level in (-1, 0, 1):                   # (level 2 starts at 565k triangles)
@@ -50,8 +50,8 @@ def _mesh_for(triangles):
 
 
 def bench(element, triangles, repeat, naive=False):
-    from femshell.linalg import factorize, resolve_backend
-    from femshell.model import ShellModel
+    from femshell.solve.linalg import factorize, resolve_backend
+    from femshell.fem.model import ShellModel
 
     mesh, level, m_max = _mesh_for(triangles)
     t0 = time.perf_counter()

@@ -1,6 +1,6 @@
-"""Benchmark the sparse direct solvers of :mod:`femshell.linalg` on a shell-like tangent.
+"""Benchmark the sparse direct solvers of :mod:`femshell.solve.linalg` on a shell-like tangent.
 
-The matrix is the FvK Newton tangent of :class:`femshell.model.ShellModel` (Morley W, vector-P2
+The matrix is the FvK Newton tangent of :class:`femshell.fem.model.ShellModel` (Morley W, vector-P2
 U, clamped edge, tau = 188) at an inward-deflected, hoop-compressed state, so that it is
 symmetric indefinite, on the unit disk ``MeshTri.init_circle`` refined towards the pole to the
 requested number of triangles (20k triangles: 119k dofs).  Should the model fail, a stand-in with
@@ -39,7 +39,7 @@ import numpy as np
 import scipy
 import scipy.sparse as sp
 
-from femshell import linalg
+from femshell.solve import linalg
 
 
 def disk_mesh(triangles):
@@ -110,7 +110,7 @@ def standin_tangent(mesh, tau=188.0, nu=0.3, tension=1.0, shift=50.0):
 
 
 def model_tangent(mesh, tau=188.0, load_factor=-1.0):
-    """The FvK tangent of :class:`femshell.model.ShellModel` (Morley W, vector P2 U).
+    """The FvK tangent of :class:`femshell.fem.model.ShellModel` (Morley W, vector P2 U).
 
     Evaluated, clamped edge eliminated, at the linear pre-tensioned plate state under the load
     factor ``load_factor``: negative pushes the cap inwards, so its hoop stress is compressive
@@ -122,7 +122,7 @@ def model_tangent(mesh, tau=188.0, load_factor=-1.0):
 
     """
     try:
-        from femshell.model import ShellModel, prestressed_plate
+        from femshell.fem.model import ShellModel, prestressed_plate
     except ImportError:
         return None
     try:
@@ -131,7 +131,7 @@ def model_tangent(mesh, tau=188.0, load_factor=-1.0):
         x = prestressed_plate(model, constraints, tension=1.0, load_factor=load_factor)
         return sp.csr_matrix(constraints.reduce_matrix(model.tangent(x)))
     except Exception as error:  # the model is young: benchmark the stand-in rather than stop
-        print(f"femshell.model failed ({type(error).__name__}: {error}); using the stand-in")
+        print(f"femshell.fem.model failed ({type(error).__name__}: {error}); using the stand-in")
         return None
 
 
@@ -219,7 +219,7 @@ def main(argv=None):
     parser.add_argument("--superlu-max", type=int, default=20000, help="largest mesh for SuperLU")
     parser.add_argument("--backends", nargs="+", default=list(linalg.available_backends()))
     parser.add_argument("--matrix", choices=["model", "standin"], default="model",
-                        help="FvK tangent of femshell.model (default) or the stand-in")
+                        help="FvK tangent of femshell.fem.model (default) or the stand-in")
     parser.add_argument("--threads", type=int, help="set MKL_NUM_THREADS before MKL loads")
     parser.add_argument(
         "--out", type=Path, default=Path(__file__).parent / "results" / "linalg.json"
@@ -235,7 +235,7 @@ def main(argv=None):
         start = time.perf_counter()
         mesh = disk_mesh(target)
         K = model_tangent(mesh) if args.matrix == "model" else None
-        source = "femshell.model (Morley + vector P2, compressed state)"
+        source = "femshell.fem.model (Morley + vector P2, compressed state)"
         if K is None:
             K, source = standin_tangent(mesh), "stand-in (Morley + vector P2)"
         assemble_s = time.perf_counter() - start

@@ -43,10 +43,10 @@ def cg_solve(A, b, M=None, rtol=1e-8, maxiter=2000):
 def main():
     import pyamg
 
-    from femshell.linalg import SparseSolver, resolve_backend
-    from femshell.mesh import polar_mesh, recipe_for
-    from femshell.model import ShellModel
-    from femshell.path import pressurize
+    from femshell.solve.linalg import SparseSolver, resolve_backend
+    from femshell.fem.mesh import polar_mesh, recipe_for
+    from femshell.fem.model import ShellModel
+    from femshell.solve.path import pressurize
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--m-max", type=int, default=24)

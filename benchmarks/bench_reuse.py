@@ -1,8 +1,8 @@
 """Fewer factorizations: Newton with and without reuse of the last factorization as a GMRES
-preconditioner (``femshell.newton.newton(reuse=True)``), side by side in one run.
+preconditioner (``femshell.solve.newton.newton(reuse=True)``), side by side in one run.
 
 Cases: pressurizing the cap (2 load steps) and indenting it by a few continuation steps
-(``femshell.path.indent``), on the tau = 188 default-cap geometry with a point indenter, at a
+(``femshell.solve.path.indent``), on the tau = 188 default-cap geometry with a point indenter, at a
 mesh size given by ``--m-max`` / ``--level``.  Medians of ``--repeat`` runs; machine and thread
 count printed; JSON written to ``benchmarks/results/``.
 
@@ -24,7 +24,7 @@ TAU, NU, CAP = 188.83099019266635, 0.3, 14.966629547095765
 
 
 def run_case(model, constraints, reuse):
-    from femshell.path import indent, pressurize
+    from femshell.solve.path import indent, pressurize
 
     cache = {}
     options = dict(reuse=reuse, reuse_cache=cache, rtol=1e-9)
@@ -39,9 +39,9 @@ def run_case(model, constraints, reuse):
 
 
 def main():
-    from femshell.linalg import resolve_backend
-    from femshell.mesh import polar_mesh, recipe_for
-    from femshell.model import ShellModel
+    from femshell.solve.linalg import resolve_backend
+    from femshell.fem.mesh import polar_mesh, recipe_for
+    from femshell.fem.model import ShellModel
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--m-max", type=int, default=40)

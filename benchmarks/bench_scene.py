@@ -36,7 +36,7 @@ except ModuleNotFoundError:          # Python 3.10
 def _scene_file(scene, overrides, folder):
     """A resolved TOML file of ``scene`` (file or packaged name) with ``overrides``
     (``section.key=value``, TOML values), validated as ``femshell run`` would."""
-    from femshell.scene import (SceneError, load_scene, packaged_scenes, parse_scene,
+    from femshell.io.scene import (SceneError, load_scene, packaged_scenes, parse_scene,
                                 scene_to_dict, scene_to_toml)
 
     path = Path(scene)

@@ -2,10 +2,10 @@
 factorizations and wall time of a step ``delta -> delta + h`` for several ``h``, side by side in
 one run, from a saved state of a run folder.
 
-The step is the path's own (:func:`femshell.path.indent` with the scene's
+The step is the path's own (:func:`femshell.solve.path.indent` with the scene's
 :class:`femshell.wrinkling.BranchFollower`: the tangent predictor from the stability check's
 factorization, damped Newton, the stability check of the end state; a failed step is halved as in
-a run).  The cost unit is the factorization (``femshell.linalg.factorization_count``: Newton's, the
+a run).  The cost unit is the factorization (``femshell.solve.linalg.factorization_count``: Newton's, the
 rejected Levenberg-Marquardt shifts', the stability check's); its count does not depend on the
 machine's load, though near the pattern's neutral rotation a step's count can move by round-off
 (measured: 5 Newton iterations in a run, 8 for the same step here).  Factorizations per unit delta, ``fact / h``, say which step length follows
@@ -35,13 +35,14 @@ from _results import write_result   # (benchmarks/_results.py)
 
 
 def main():
-    from femshell.linalg import factorization_count, resolve_backend
-    from femshell.model import EquilibriumProblem
-    from femshell.newton import NewtonFailure, newton
-    from femshell.path import PathFailure, indent
+    from femshell.solve.linalg import factorization_count, resolve_backend
+    from femshell.fem.model import EquilibriumProblem
+    from femshell.solve.newton import NewtonFailure, newton
+    from femshell.solve.path import PathFailure, indent
     from femshell.run import _newton_options, build_model
-    from femshell.scene import load_scene
-    from femshell.wrinkling import BranchFollower, _indenter_constraints
+    from femshell.io.scene import load_scene
+    from femshell.wrinkling import BranchFollower
+    from femshell.wrinkling.onset import _indenter_constraints
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)

@@ -15,9 +15,9 @@ import signal
 import sys
 from pathlib import Path
 
-from . import __version__
-from .rundir import RunDirError, read_summary, write_atomic
-from .scene import SceneError, default_scene_path, load_scene, packaged_scenes, scene_to_toml
+from femshell import __version__
+from femshell.io.rundir import RunDirError, read_summary, write_atomic
+from femshell.io.scene import SceneError, default_scene_path, load_scene, packaged_scenes, scene_to_toml
 
 EXIT_USAGE = 2
 EXIT_NOT_CONVERGED = 3
@@ -76,7 +76,7 @@ def _renders(run_dir: Path) -> list[Path]:
         One PNG per saved step in ``run_dir / "renders"``; empty when this machine cannot render
         off screen (the message on stderr says how to fix it).
     """
-    from .render import render_run
+    from femshell.io.render import render_run
 
     try:
         return render_run(run_dir)
@@ -106,7 +106,7 @@ def _cmd_render(args) -> int:
     written: list[Path] = []
     try:
         if not args.renders_only:
-            from .figures import figures_for_run
+            from femshell.io.figures import figures_for_run
 
             written += figures_for_run(run_dir)
         if not args.figures_only:
@@ -128,7 +128,7 @@ def _cmd_render(args) -> int:
 
 def _cmd_status(args) -> int:
     """Where the run in DIR is (it may be running)."""
-    from .progress import describe_progress, run_progress
+    from femshell.io.progress import describe_progress, run_progress
 
     sys.stdout.write(describe_progress(run_progress(args.dir, last=args.steps)))
     return 0
@@ -214,8 +214,8 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as err:  # noqa: BLE001 - last line of defence: one clear line
-        from .newton import NewtonFailure
-        from .path import PathFailure
+        from femshell.solve.newton import NewtonFailure
+        from femshell.solve.path import PathFailure
 
         if isinstance(err, (NewtonFailure, PathFailure)):
             print(f"femshell: error: {err}", file=sys.stderr)

@@ -2,7 +2,7 @@
 
 A scene runs only the stages it asks for (DESIGN.md, "data flow"): a pressurize-only scene stops
 after inflation; VTK files, wrinkle counts and pictures are computed only when ``[outputs]`` asks.
-Every converged step is on disk as soon as it is computed (:class:`femshell.rundir.RunDir`), and
+Every converged step is on disk as soon as it is computed (:class:`femshell.io.rundir.RunDir`), and
 ``resume=True`` continues from the last one.
 """
 
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .rundir import RunDir
-from .scene import Scene, resolved_m_max
+from femshell import __version__
+from femshell.io.rundir import RunDir
+from femshell.io.scene import Scene, resolved_m_max
 
 __all__ = ["run_scene", "mesh_recipe", "build_model"]
 
@@ -26,8 +26,8 @@ log = logging.getLogger(__name__)
 
 
 def mesh_recipe(scene: Scene):
-    """The polar mesh recipe of a scene (:func:`femshell.mesh.recipe_for`)."""
-    from .mesh import recipe_for
+    """The polar mesh recipe of a scene (:func:`femshell.fem.mesh.recipe_for`)."""
+    from femshell.fem.mesh import recipe_for
 
     return recipe_for(
         scene.shell.cap_radius,
@@ -46,8 +46,8 @@ def mesh_recipe(scene: Scene):
 
 def build_model(scene: Scene):
     """Mesh (cached) and the FvK model of a scene; returns ``(mesh, model, constraints, info)``."""
-    from .mesh import load_or_build, mesh_quality
-    from .model import ShellModel
+    from femshell.fem.mesh import load_or_build, mesh_quality
+    from femshell.fem.model import ShellModel
 
     t0 = time.perf_counter()
     recipe = mesh_recipe(scene)
@@ -74,7 +74,7 @@ def _newton_options(scene: Scene) -> dict:
 
 def _machine() -> dict:
     """Where the run ran: platform, CPU model, CPU count, the thread setting, the solver."""
-    from .linalg import resolve_backend
+    from femshell.solve.linalg import resolve_backend
 
     processor = platform.processor()
     try:                                   # Linux: platform.processor() is often empty
@@ -94,9 +94,9 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
 
     Raises
     ------
-    femshell.rundir.RunDirError
+    femshell.io.rundir.RunDirError
         ``out`` holds another run and neither ``resume`` nor ``overwrite`` was asked.
-    femshell.newton.NewtonFailure, femshell.path.PathFailure
+    femshell.solve.newton.NewtonFailure, femshell.solve.path.PathFailure
         A step did not converge (the summary says where; converged steps are on disk).
     KeyboardInterrupt
         SIGINT/SIGTERM: the summary says "interrupted" and where.
@@ -145,7 +145,7 @@ def _factorizations_since():
     """``counted()``: sparse factorizations made since the last call (the first: since now) --
     a step's Newton iterations, LM shifts that were raised, its stability check, bisection and
     eigen-solves: the cost unit of a path on one mesh (``steps.csv`` column)."""
-    from .linalg import factorization_count
+    from femshell.solve.linalg import factorization_count
 
     last = [factorization_count()]
 
@@ -159,7 +159,7 @@ def _factorizations_since():
 
 def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
     """The pressurized state: computed, or read back from the run folder on resume."""
-    from .path import pressurize
+    from femshell.solve.path import pressurize
 
     done = [r for r in run.rows if r.get("stage") == "pressurize"]
     if done and float(done[-1]["load"]) == 1.0:
@@ -192,7 +192,7 @@ def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
 
 
 def _indentation(scene, run, model, constraints, x_p, timings) -> None:
-    from .path import indent
+    from femshell.solve.path import indent
 
     rows = [r for r in run.rows if r.get("stage") == "indent"]
     start = None
@@ -251,7 +251,7 @@ def _follower(scene, run, model, constraints, x_p, rows):
     resume."""
     if not scene.wrinkling.follow:
         return None
-    from .wrinkling import BranchFollower
+    from femshell.wrinkling import BranchFollower
 
     w = scene.wrinkling
     state = dict(axisymmetric=True, stable=None, previous_stable=None)
@@ -298,7 +298,7 @@ class StepOutputs:
             with wr.open(newline="", encoding="utf-8") as f:
                 self.wrinkle_rows = list(csv.DictReader(f))
         if scene.outputs.vtk:
-            from .export import VtkSeries
+            from femshell.io.export import VtkSeries
 
             self.series = VtkSeries(run.path, model.mesh.p, model.mesh.t)
             self._written("shell.pvd")
@@ -331,8 +331,8 @@ class StepOutputs:
     def stability(self, record, x) -> dict:
         if not self.scene.outputs.stability:
             return {}
-        from .path import indenter_dofs
-        from .stability import lowest_eigenpairs, negative_eigenvalue_count
+        from femshell.solve.path import indenter_dofs
+        from femshell.solve.stability import lowest_eigenpairs, negative_eigenvalue_count
 
         if getattr(self, "_indenter", None) is None:  # one Z for every step (cached reduction)
             dofs, _ = indenter_dofs(self.model, self.scene.indenter.kind,
@@ -346,7 +346,7 @@ class StepOutputs:
                 "lowest_eigenvalue": float(vals[0])}
 
     def saved_step(self, record, x, vtk=True, wrinkles=True) -> None:
-        from .postprocess import point_fields, wrinkles_of_state
+        from femshell.post.fields import point_fields, wrinkles_of_state
 
         delta = float(record["delta"])
         out = self.scene.outputs
@@ -380,12 +380,12 @@ class StepOutputs:
     def finish(self) -> None:
         if not self.scene.outputs.plots:
             return
-        from .figures import figures_for_run
+        from femshell.io.figures import figures_for_run
 
         written = figures_for_run(self.run.path)
         if (self.run.path / "shell.pvd").exists():
             try:
-                from .render import render_run
+                from femshell.io.render import render_run
 
                 written += render_run(self.run.path)
             except RuntimeError as err:  # no off-screen OpenGL on this machine

@@ -40,9 +40,9 @@ TINY_TAU, TINY_CAP = 20.0, 5.0
 def tiny():
     """A coarse cap (2.6k triangles, tau = 20, radius 5), pressurized: the onset is far beyond
     delta = 1.  Returns ``(model, constraints, x_p)``."""
-    from femshell.mesh import polar_mesh, recipe_for
-    from femshell.model import ShellModel
-    from femshell.path import pressurize
+    from femshell.fem.mesh import polar_mesh, recipe_for
+    from femshell.fem.model import ShellModel
+    from femshell.solve.path import pressurize
 
     mesh = polar_mesh(recipe_for(TINY_CAP, 16, delta_max=1.0, tau=TINY_TAU, level=-2))
     model = ShellModel(mesh, TINY_TAU, 0.3)
@@ -54,7 +54,7 @@ def tiny():
 @pytest.fixture(scope="module")
 def can_render():
     """Skip unless off-screen rendering works on this machine."""
-    from femshell import render
+    from femshell.io import render
 
     try:
         render.check_rendering()

@@ -17,7 +17,7 @@ from skfem import (Basis, BilinearForm, ElementTriArgyris, FacetBasis, Functiona
                    LinearForm, MeshTri, MeshTri2, condense, solve)
 from skfem.helpers import dd, ddot, dot, grad
 
-from femshell.argyris import ElementTriArgyrisAffine
+from femshell.fem.argyris import ElementTriArgyrisAffine
 
 
 def perturbed_square(nrefs, seed=0, center=False):

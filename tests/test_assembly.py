@@ -5,8 +5,8 @@ import pytest
 import scipy.sparse as sp
 from skfem import MeshTri
 
-from femshell.assembly import MembraneAssembler
-from femshell.model import Constraints, ShellModel
+from femshell.fem.assembly import MembraneAssembler
+from femshell.fem.model import Constraints, ShellModel
 
 COMBINATIONS = [("morley", "P2"), ("morley", "P1"), ("argyris", "P2")]
 

@@ -1,10 +1,10 @@
-"""Axisymmetric FvK shallow shell (femshell.axisym): physics checks and convergence."""
+"""Axisymmetric FvK shallow shell (femshell.reference.axisym): physics checks and convergence."""
 
 import numpy as np
 import pytest
 
-from femshell import axisym
-from femshell.axisym import (delta_c_membrane, force_from_vertical_balance, indentation_path,
+from femshell.reference import axisym
+from femshell.reference.axisym import (delta_c_membrane, force_from_vertical_balance, indentation_path,
                              pressurized_deflection, solve_cap, solve_membrane, solve_unbounded,
                              stress_profiles)
 

@@ -1,12 +1,12 @@
-"""femshell.postprocess.base_state: azimuthal means and wrinkle amplitude on rings, the inputs of
+"""femshell.post.fields.base_state: azimuthal means and wrinkle amplitude on rings, the inputs of
 the paper's local law (eqn:localMlaw) evaluated on femshell's own state."""
 
 import numpy as np
 import pytest
 
-from femshell.mesh import polar_mesh, recipe_for
-from femshell.model import ShellModel
-from femshell.postprocess import base_state
+from femshell.fem.mesh import polar_mesh, recipe_for
+from femshell.fem.model import ShellModel
+from femshell.post.fields import base_state
 
 from conftest import vertex_deflection_dofs
 

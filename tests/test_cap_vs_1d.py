@@ -3,17 +3,17 @@
 The clamped edge's nonlinear boundary layer contracts the interior radially (U_r ≈ -c ρ), so the
 interior deflection is not the membrane value (1-ν)/2 but (1-ν)/2 + c: with σ = ½ I the interior
 strain ε_rr = dU_r/dρ + W = -c + W must equal (1-ν)σ = (1-ν)/2 (EQ:err).  The 1D solver
-(femshell.axisym, converged to ~1e-9) gives W(0) = 0.3689286 on the paper's cap (tau = 188.83,
+(femshell.reference.axisym, converged to ~1e-9) gives W(0) = 0.3689286 on the paper's cap (tau = 188.83,
 L = 14.965, nu = 0.3), i.e. c = 0.0189.
 """
 
 import numpy as np
 import pytest
 
-from femshell.axisym import solve_cap
-from femshell.mesh import polar_mesh, recipe_for
-from femshell.model import ShellModel
-from femshell.path import pressurize
+from femshell.reference.axisym import solve_cap
+from femshell.fem.mesh import polar_mesh, recipe_for
+from femshell.fem.model import ShellModel
+from femshell.solve.path import pressurize
 
 TAU, NU = 188.83099019266635, 0.3
 CAP = 0.8 / 0.05345224838248488  # L / l_p of the paper's shell at 1 kPa

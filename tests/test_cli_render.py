@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from femshell import render
+from femshell.io import render
 from femshell.cli import EXIT_USAGE, main
 
 SCENE = """\

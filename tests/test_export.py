@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from skfem import MeshTri
 
-from femshell.export import VtkSeries, read_pvd
+from femshell.io.export import VtkSeries, read_pvd
 
 pv = pytest.importorskip("pyvista")
 

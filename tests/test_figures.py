@@ -12,9 +12,11 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from skfem import MeshTri  # noqa: E402
 
-from femshell import figures, theory  # noqa: E402
-from femshell.export import VtkSeries  # noqa: E402
-from femshell.wrinkles import ring_angles  # noqa: E402
+from femshell.io import figures  # noqa: E402
+
+from femshell.reference import theory  # noqa: E402
+from femshell.io.export import VtkSeries  # noqa: E402
+from femshell.post.wrinkle_count import ring_angles  # noqa: E402
 
 TAU, NU, CAP = 40.0, 0.3, 5.0
 DELTAS = (3.0, 6.0)

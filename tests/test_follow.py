@@ -15,8 +15,8 @@ import pytest
 import scipy.sparse as sp
 
 from femshell import wrinkling
-from femshell.newton import NewtonFailure, newton
-from femshell.path import indent, indenter_dofs, tangent_predictor
+from femshell.solve.newton import NewtonFailure, newton
+from femshell.solve.path import indent, indenter_dofs, tangent_predictor
 from femshell.wrinkling import BranchFollower, axisymmetric_newton, slide
 
 
@@ -60,7 +60,7 @@ def test_wrinkled_branch_predictor_is_the_tangent_one_from_the_checks_factorizat
     # with the factorization its stability check made at x (one solve, no factorization);
     # the same predictor as factorizing afresh, to round-off (the rotation mode is not
     # neutral on this stable cap, so nothing is projected out).
-    from femshell.linalg import factorization_count
+    from femshell.solve.linalg import factorization_count
 
     model, constraints, x_p = tiny
     cons, cons_next, x = _indented_to(tiny, 0.2, 0.3)
@@ -101,11 +101,11 @@ def test_predictor_after_a_check_that_found_the_tangent_singular(tiny, monkeypat
 
 
 def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_not(tiny):
-    # femshell.path.STEP_MAX_ITERATIONS: with a follower the first attempt at a step stops after
+    # femshell.solve.path.STEP_MAX_ITERATIONS: with a follower the first attempt at a step stops after
     # 40 Newton iterations (a step that had not converged by 40 did not by 100 either), the
     # retry from the same converged state gets the scene's max_iter, the next step is capped
     # again; without a follower (damped Newton sliding off a saddle by itself) nothing changes.
-    from femshell.path import STEP_MAX_ITERATIONS
+    from femshell.solve.path import STEP_MAX_ITERATIONS
 
     model, constraints, x_p = tiny
     inner = BranchFollower(model, constraints, x_p)
@@ -185,7 +185,7 @@ def test_a_failed_retry_slide_hands_its_last_state_to_the_halved_retry(tiny, mon
                                                       (1e-12, 1, False)])
 def test_a_step_stopped_on_stagnation_is_timed_by_its_settled_iterations(tiny, residual,
                                                                           settled, grown):
-    # femshell.path.indent's step rule: a step whose Newton stopped on round-off stagnation
+    # femshell.solve.path.indent's step rule: a step whose Newton stopped on round-off stagnation
     # (residual above rtol) counts the iterations until its residual stayed below
     # rtol_stagnation (tau = 944: 1 of 8); a step converged to rtol counts all of them.
     model, constraints, x_p = tiny
@@ -263,7 +263,7 @@ def test_a_slide_resumed_from_a_checkpoint_repeats_the_uninterrupted_one():
 
 
 def test_a_retry_resumes_from_its_pending_record(tiny):
-    # femshell.path.indent's on_pending: after the capped first attempt failed, {retry, the
+    # femshell.solve.path.indent's on_pending: after the capped first attempt failed, {retry, the
     # halved step}; during the retry, its slide's checkpoints.  Started with start["pending"] =
     # the last record, the path goes straight to the retry (no capped attempt again), to the same
     # depth, from the checkpoint's state, with the slide's count -- the steps of an uninterrupted
@@ -390,7 +390,7 @@ def test_a_kicks_slide_resumes_from_its_checkpoint(monkeypatch, stop_at):
 
 
 def test_indent_resumes_a_saddles_escape_without_solving_the_step_again(tiny):
-    # femshell.path.indent: a checkpoint of the follower's escape from a converged step's saddle
+    # femshell.solve.path.indent: a checkpoint of the follower's escape from a converged step's saddle
     # goes to on_pending with the step's own state and Newton numbers; with start["pending"] =
     # that record the path does not solve the step again but hands the escape its checkpoint,
     # and the step's record carries the numbers of the solve before the interruption.
@@ -491,7 +491,7 @@ def test_scene_follows_the_shell_past_the_threshold(tmp_path):
     # minimum.  Before the band (17.9k triangles): 3.45490, m_c = 14 (-5 %).
     # Tolerances: the 1 % and +-1.
     from femshell.run import build_model, run_scene
-    from femshell.scene import parse_scene
+    from femshell.io.scene import parse_scene
     import tomllib
 
     scene = parse_scene(tomllib.loads(SCENE))
@@ -519,7 +519,7 @@ def test_scene_follows_the_shell_past_the_threshold(tmp_path):
     cons = constraints.with_prescribed(dofs, x_p[dofs] - 4.0 * s[dofs])
     x_axi, _, _ = axisymmetric_newton(model, cons, tangent_predictor(model, cons,
                                                                      state(r3)["state"]))
-    from femshell.model import EquilibriumProblem
+    from femshell.fem.model import EquilibriumProblem
 
     e_axi = EquilibriumProblem(model, cons).energy(cons.restrict(x_axi))
     assert float(r4["energy"]) < e_axi

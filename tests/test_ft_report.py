@@ -1,7 +1,7 @@
 """validation/ft_report.py on a synthetic run folder written in femshell's own formats.
 
-The folder is written through :class:`femshell.rundir.RunDir` (steps.csv, summary.json) and
-:class:`femshell.wrinkles.WrinkleCount` (wrinkles.csv), as ``femshell run`` writes them; its
+The folder is written through :class:`femshell.io.rundir.RunDir` (steps.csv, summary.json) and
+:class:`femshell.post.wrinkle_count.WrinkleCount` (wrinkles.csv), as ``femshell run`` writes them; its
 wave numbers follow eqn:radialM exactly on some rings and are 30 % off on others, so the
 report's errors and verdicts are known in advance.
 """
@@ -12,10 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from femshell import theory
-from femshell.rundir import RunDir
-from femshell.scene import parse_scene
-from femshell.wrinkles import WrinkleCount
+from femshell.reference import theory
+from femshell.io.rundir import RunDir
+from femshell.io.scene import parse_scene
+from femshell.post.wrinkle_count import WrinkleCount
 
 from conftest import validation_script, vertex_deflection_dofs
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from femshell.mesh import polar_mesh, recipe_for
-from femshell.model import ShellModel
-from femshell.path import indent, indenter_dofs, pressurize
+from femshell.fem.mesh import polar_mesh, recipe_for
+from femshell.fem.model import ShellModel
+from femshell.solve.path import indent, indenter_dofs, pressurize
 
 TAU, CAP = 20.0, 5.0
 

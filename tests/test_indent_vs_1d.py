@@ -2,7 +2,7 @@
 
 Default cap: tau = 188.83, nu = 0.3, L / l_p = 14.967; point indenter or the 5 mm flat punch
 (a = 0.0935 l_p); pressurize, then indent to delta = 0.5, 1, 2.  Reference forces from
-``femshell.axisym.indentation_path`` (refine = 1 and 2 agree to 8 digits):
+``femshell.reference.axisym.indentation_path`` (refine = 1 and 2 agree to 8 digits):
 
     point: F = 0.47577209, 1.12541692, 2.69321759
     flat:  F = 0.67006009, 1.41932649, 3.14637335
@@ -33,9 +33,9 @@ import math
 import numpy as np
 import pytest
 
-from femshell.mesh import polar_mesh, recipe_for
-from femshell.model import ShellModel
-from femshell.path import indent, pressurize
+from femshell.fem.mesh import polar_mesh, recipe_for
+from femshell.fem.model import ShellModel
+from femshell.solve.path import indent, pressurize
 
 TAU, NU = 188.83099019266635, 0.3
 CAP = 0.8 / 0.05345224838248488           # L / l_p of the paper's shell at 1 kPa

@@ -33,8 +33,8 @@ import pytest
 
 import femshell.run
 from femshell.cli import EXIT_INTERRUPTED, main
-from femshell.export import read_pvd
-from femshell.rundir import RunDir
+from femshell.io.export import read_pvd
+from femshell.io.rundir import RunDir
 
 SCENE = """\
 name = "tiny-interrupt"
@@ -242,11 +242,11 @@ def test_interrupt_after_a_failed_attempt_resumes_with_the_halved_step(workspace
     # attempt (paper-tau188-d33: a capped attempt is 40 iterations, a retry slide up to 300).
     # Reference: the scene run with one injected Newton failure (the fifth solve, the third
     # indentation step), uninterrupted.
-    import femshell.path
-    from femshell.newton import NewtonFailure
-    from femshell.scene import load_scene
+    import femshell.solve.path
+    from femshell.solve.newton import NewtonFailure
+    from femshell.io.scene import load_scene
 
-    solve = femshell.path.newton
+    solve = femshell.solve.path.newton
 
     def failing_once(calls):
         def newton(problem, y0, **options):
@@ -257,7 +257,7 @@ def test_interrupt_after_a_failed_attempt_resumes_with_the_halved_step(workspace
         return newton
 
     monkeypatch.setenv("FEMSHELL_MESH_CACHE", str(workspace["cache"]))
-    monkeypatch.setattr(femshell.path, "newton", failing_once([]))
+    monkeypatch.setattr(femshell.solve.path, "newton", failing_once([]))
     reference = tmp_path / "reference"
     assert main(["run", str(workspace["scene"]), "--out", str(reference)]) == 0
     rows = _rows(reference / "steps.csv")
@@ -272,13 +272,13 @@ def test_interrupt_after_a_failed_attempt_resumes_with_the_halved_step(workspace
         raise KeyboardInterrupt
 
     out = tmp_path / "run"
-    monkeypatch.setattr(femshell.path, "newton", failing_once([]))
+    monkeypatch.setattr(femshell.solve.path, "newton", failing_once([]))
     monkeypatch.setattr(RunDir, "save_pending", save_then_stop)
     assert main(["run", str(workspace["scene"]), "--out", str(out)]) == EXIT_INTERRUPTED
     pending = RunDir(out, load_scene(out / "scene.toml"), resume=True).load_pending()
     assert pending["delta"] == 0.1 and pending["step"] == pytest.approx(0.025)
     assert pending["failed_attempts"] == 1 and not pending["retry"] and pending["state"] is None
-    monkeypatch.setattr(femshell.path, "newton", solve)
+    monkeypatch.setattr(femshell.solve.path, "newton", solve)
     monkeypatch.setattr(RunDir, "save_pending", saved)
     assert _resume(workspace, out) == 0
     _check_same_as_clean(out, reference)

@@ -7,8 +7,8 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from femshell import linalg
-from femshell.linalg import (
+from femshell.solve import linalg
+from femshell.solve.linalg import (
     BackendUnavailableError,
     FactorizationError,
     SingularMatrixError,

@@ -1,4 +1,4 @@
-"""Polar disk meshes (femshell.mesh): geometry, resolution, shape, caching."""
+"""Polar disk meshes (femshell.fem.mesh): geometry, resolution, shape, caching."""
 
 import dataclasses
 import math
@@ -8,8 +8,8 @@ import pytest
 import skfem
 from scipy.spatial import cKDTree
 
-from femshell import mesh as fm
-from femshell.mesh import (PolarMeshRecipe, load_or_build, mesh_file_name, mesh_quality,
+from femshell.fem import mesh as fm
+from femshell.fem.mesh import (PolarMeshRecipe, load_or_build, mesh_file_name, mesh_quality,
                            polar_mesh, polar_triangulation, pole_vertex, punch_vertices,
                            recipe_for, ring_radii, ring_sectors, sectors_at)
 

@@ -5,10 +5,10 @@ import pytest
 import scipy.sparse as sp
 from skfem import MeshTri
 
-from femshell.model import (Constraints, EquilibriumProblem, ShellModel, membrane_strain,
+from femshell.fem.model import (Constraints, EquilibriumProblem, ShellModel, membrane_strain,
                             membrane_stress)
-from femshell.newton import newton
-from femshell.path import pressurize
+from femshell.solve.newton import newton
+from femshell.solve.path import pressurize
 
 
 @pytest.fixture(scope="module", params=["morley", "argyris"])
@@ -146,7 +146,7 @@ def test_argyris_hessian_constraint_cannot_be_prescribed():
 
 def test_injected_fast_argyris_matches_skfem():
     """femshell's reference-mapped Argyris (same dof layout) gives the same residual and tangent."""
-    argyris = pytest.importorskip("femshell.argyris")
+    argyris = pytest.importorskip("femshell.fem.argyris")
     mesh = MeshTri.init_circle(1)
     a = ShellModel(mesh, tau=2.0, element="argyris")
     b = ShellModel(mesh, tau=2.0, element=argyris.ElementTriArgyrisAffine())

@@ -7,8 +7,8 @@ import pytest
 import scipy.sparse as sp
 from skfem import MeshTri
 
-from femshell.model import EquilibriumProblem, ShellModel
-from femshell.newton import NewtonFailure, NewtonResult, newton
+from femshell.fem.model import EquilibriumProblem, ShellModel
+from femshell.solve.newton import NewtonFailure, NewtonResult, newton
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ class DoubleWell:
 
 def test_newton_converges_quadratically(cap_problem, caplog):
     problem, y0 = cap_problem
-    with caplog.at_level(logging.DEBUG, logger="femshell.newton"):
+    with caplog.at_level(logging.DEBUG, logger="femshell.solve.newton"):
         result = newton(problem, y0, rtol=1e-12)
     r = np.array([h["residual"] for h in result.history])
     assert result.residual <= 1e-12 and result.iterations <= 8
@@ -85,7 +85,7 @@ def test_raised_shifts_reuse_one_symbolic_analysis():
     """Each raised shift is a rejected factorization; with the last iteration's factor also
     alive, three factors overflowed the shared analysis' two PARDISO slots and every such
     iteration paid a new symbolic analysis (seen sliding off a saddle: one per iteration)."""
-    from femshell.linalg import factorization_count, shared_solver
+    from femshell.solve.linalg import factorization_count, shared_solver
 
     n = 23                                  # a size no other test uses: a fresh shared solver
     solver = shared_solver(n=n)
@@ -342,11 +342,11 @@ class NoisyBowl:
 def test_newton_goes_by_the_residual_where_the_energy_change_is_round_off_noise(monkeypatch):
     # From a scaled residual of 1e-5 the full Newton step lands on the minimum; the quadratic
     # model's decrease (5e-11) is below the energy's round-off, but the energy evaluates 5e-9
-    # higher there.  With femshell.newton.NOISE_CEILING the step counts as flat and is taken on
+    # higher there.  With femshell.solve.newton.NOISE_CEILING the step counts as flat and is taken on
     # the residual (one iteration); taking the noise for a real increase, the line search
     # halves the step (to a residual of 5e-6, just outside the noise), crawls, and finds no step
     # it can take above rtol_stagnation: a failure (measured: a 40-iteration crawl).
-    from femshell import newton as newton_module
+    from femshell.solve import newton as newton_module
 
     y0 = 1.0 + np.array([6e-6, -8e-6])            # |R| = 1e-5
     result = newton(NoisyBowl(), y0, rtol=1e-9)

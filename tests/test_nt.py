@@ -1,14 +1,14 @@
-"""Near-threshold stability analysis (femshell.near_threshold)."""
+"""Near-threshold stability analysis (femshell.reference.near_threshold)."""
 
 import numpy as np
 import pytest
 
-from femshell.axisym import W_FIELD, delta_c_membrane, indentation_path, solve_unbounded
-from femshell.near_threshold import (critical_depth, is_stable, mode_forms,
+from femshell.reference.axisym import W_FIELD, delta_c_membrane, indentation_path, solve_unbounded
+from femshell.reference.near_threshold import (critical_depth, is_stable, mode_forms,
                                      near_threshold_onset)
 
 TAU, NU, L = 188.0, 0.3, 14.97  # the paper's default cap (p = 1 kPa)
-DELTA_C_INF = 2.5196  # membrane threshold, femshell.axisym.delta_c_membrane (paper: 2.5199)
+DELTA_C_INF = 2.5196  # membrane threshold, femshell.reference.axisym.delta_c_membrane (paper: 2.5199)
 
 
 def _polar_energy(state, fields, m, s, n_theta):

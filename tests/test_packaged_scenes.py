@@ -9,9 +9,9 @@ import math
 
 import pytest
 
-from femshell import theory
+from femshell.reference import theory
 from femshell.run import mesh_recipe
-from femshell.scene import load_scene, packaged_scenes, resolved_m_max
+from femshell.io.scene import load_scene, packaged_scenes, resolved_m_max
 
 SCENES = packaged_scenes()
 

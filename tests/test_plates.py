@@ -31,7 +31,7 @@ import pytest
 from scipy.special import ive
 from skfem import Basis, Functional, MeshTri
 
-from femshell.model import ShellModel, prestressed_plate
+from femshell.fem.model import ShellModel, prestressed_plate
 
 
 def clamped_plate_deflection(x, tau, a=1.0):
@@ -145,7 +145,7 @@ def test_morley_pretensioned_fine_meshes(tau, finest):
 def test_fast_argyris_pretensioned_fine_meshes(tau, window, finest):
     """femshell's reference-mapped Argyris, levels 2-5.  Measured: tau = 1: 4.8e-2 ... 6.5e-4
     (rate 2.2); tau = 100: 2.5e-2 ... 4.3e-4 (2.0); tau = 1e4: 5.2e-2 ... 5.5e-3 (1.1)."""
-    argyris = pytest.importorskip("femshell.argyris")
+    argyris = pytest.importorskip("femshell.fem.argyris")
     errors, sizes = plate_errors(argyris.ElementTriArgyrisAffine(), [2, 3, 4, 5], tau, 0.5)
     assert window[0] <= fitted_rate(errors, sizes) <= window[1]
     assert errors[-1] < finest

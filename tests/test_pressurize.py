@@ -36,8 +36,8 @@ import numpy as np
 import pytest
 from skfem import MeshTri
 
-from femshell.model import ShellModel
-from femshell.path import pressurize
+from femshell.fem.model import ShellModel
+from femshell.solve.path import pressurize
 
 NU = 0.3
 CAP_RADIUS = 10.0

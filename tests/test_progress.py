@@ -1,6 +1,6 @@
-"""``femshell status DIR``: where a run is, read from its folder (femshell.progress).
+"""``femshell status DIR``: where a run is, read from its folder (femshell.io.progress).
 
-The folders are written by hand through :class:`femshell.rundir.RunDir` with the rows a run
+The folders are written by hand through :class:`femshell.io.rundir.RunDir` with the rows a run
 writes, so every number printed is known: sums of the rows, the pace over the last steps, the
 pending record's attempt.
 """
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from femshell.cli import EXIT_USAGE, main
-from femshell.progress import pending_attempt, run_progress
-from femshell.rundir import RunDir
-from femshell.scene import parse_scene
+from femshell.io.progress import pending_attempt, run_progress
+from femshell.io.rundir import RunDir
+from femshell.io.scene import parse_scene
 
 
 def _run(tmp_path):

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from femshell.scene import schema_markdown
+from femshell.io.scene import schema_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -13,7 +13,7 @@ def test_readme_documents_every_scene_key():
     end = readme.index("<!-- /scene-keys -->")
     table = readme[readme.index("\n", start) + 1:end].strip()
     assert table == schema_markdown().strip(), \
-        "README's scene-key table is stale: paste femshell.scene.schema_markdown() into it"
+        "README's scene-key table is stale: paste femshell.io.scene.schema_markdown() into it"
 
 
 def test_ci_runs_readme_test_command():

@@ -11,8 +11,10 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from skfem import MeshTri  # noqa: E402
 
-from femshell import render, theory  # noqa: E402
-from femshell.export import VtkSeries  # noqa: E402
+from femshell.io import render  # noqa: E402
+
+from femshell.reference import theory  # noqa: E402
+from femshell.io.export import VtkSeries  # noqa: E402
 
 pytest.importorskip("pyvista")
 

@@ -5,8 +5,8 @@ import csv
 import numpy as np
 import pytest
 
-from femshell.rundir import RunDir, RunDirError
-from femshell.scene import parse_scene
+from femshell.io.rundir import RunDir, RunDirError
+from femshell.io.scene import parse_scene
 
 
 def scene(tau=188.0):
@@ -48,7 +48,7 @@ def test_nan_state_refused(tmp_path):
 
 
 def test_pending_work_round_trips_and_a_converged_step_clears_it(tmp_path):
-    # states/pending.npz: the work since the last converged step (femshell.path.indent's
+    # states/pending.npz: the work since the last converged step (femshell.solve.path.indent's
     # on_pending record), exact floats and the optional state; the next step replaces it.
     run = RunDir(tmp_path / "out", scene())
     assert run.load_pending() is None

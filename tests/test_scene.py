@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from femshell.scene import (
+from femshell.io.scene import (
     SceneError,
     capillary_length,
     default_scene_path,

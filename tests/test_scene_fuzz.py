@@ -5,7 +5,7 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from femshell.scene import SCHEMA, Scene, SceneError, parse_scene
+from femshell.io.scene import SCHEMA, Scene, SceneError, parse_scene
 
 scalars = st.one_of(
     st.none().map(lambda _: "auto"),

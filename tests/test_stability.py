@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from femshell.mesh import polar_mesh, recipe_for
-from femshell.model import ShellModel
-from femshell.path import pressurize
-from femshell.linalg import factorize
-from femshell.stability import (check_stability, dominant_wave_number, lowest_eigenpairs,
+from femshell.fem.mesh import polar_mesh, recipe_for
+from femshell.fem.model import ShellModel
+from femshell.solve.path import pressurize
+from femshell.solve.linalg import factorize
+from femshell.solve.stability import (check_stability, dominant_wave_number, lowest_eigenpairs,
                                 nearest_eigenpair, negative_eigenvalue_count,
                                 without_neutral_mode)
 

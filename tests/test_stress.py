@@ -1,9 +1,9 @@
-"""Principal, fiber and polar stresses (femshell.stress)."""
+"""Principal, fiber and polar stresses (femshell.fem.stress)."""
 
 import numpy as np
 import pytest
 
-from femshell import stress
+from femshell.fem import stress
 
 
 def _random_tensors(shape, seed=0):

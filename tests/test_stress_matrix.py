@@ -80,10 +80,10 @@ class NanGradient:
 
 
 def test_newton_never_returns_a_nonfinite_state():
-    # the energy falls along the step but the gradient there is NaN: femshell.newton rejects the
+    # the energy falls along the step but the gradient there is NaN: femshell.solve.newton rejects the
     # step (backtracks) and, out of steps, raises NewtonFailure -- it used to accept it and, at
     # max_iter, return the NaN residual as converged (`res > rtol` is False for NaN)
-    from femshell.newton import NewtonFailure, newton
+    from femshell.solve.newton import NewtonFailure, newton
 
     for max_iter in (1, 5):
         with pytest.raises(NewtonFailure):

@@ -1,15 +1,15 @@
-"""Internal consistency of the paper's far- and near-threshold predictions (femshell.theory).
+"""Internal consistency of the paper's far- and near-threshold predictions (femshell.reference.theory).
 
 Reference numbers are from reference/taffetani-vella-regimes-of-wrinkling.tex, sections 3, 5
 and 6, and TAB:m_FFT_scaling; the "by hand" values are worked out in the module docstring of
-femshell.theory.
+femshell.reference.theory.
 """
 
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from femshell import theory
+from femshell.reference import theory
 
 DELTAS = np.array([5.0, 15.0, 33.0, 60.0, 1.0e4])  # the paper's FE depths, and a large one
 TAUS = np.array([188.0, 944.0, 1888.0])            # the paper's FE pressures

@@ -12,9 +12,9 @@ import csv
 
 import pytest
 
-from femshell.axisym import indentation_path
+from femshell.reference.axisym import indentation_path
 from femshell.run import run_scene
-from femshell.scene import SceneError, parse_scene
+from femshell.io.scene import SceneError, parse_scene
 
 PAPER = dict(E=7e9, nu=0.3, R=1.0, t=5e-5, L=0.8)
 TAU, NU, CAP = 0.5, 0.3, 10.0

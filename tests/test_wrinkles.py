@@ -1,4 +1,4 @@
-"""Wrinkle counting on rings (femshell.wrinkles), on synthetic fields with known counts.
+"""Wrinkle counting on rings (femshell.post.wrinkle_count), on synthetic fields with known counts.
 
 The exact answers are those built into the fields: ``cos(m(rho) theta)`` has ``m(rho)`` troughs
 on the ring ``rho``.  Noise is Gaussian with a fixed seed.
@@ -9,7 +9,7 @@ import csv
 import numpy as np
 import pytest
 
-from femshell import wrinkles
+from femshell.post import wrinkle_count as wrinkles
 
 RADII = np.linspace(0.2, 1.5, 14)
 
@@ -251,7 +251,7 @@ def test_partly_wrinkled_ring():
 def test_minimum_principal_stress_of_a_wrinkled_annulus():
     # stress given in polar form, radial tension 1, hoop -0.2 + 0.5 cos(36 theta) (< 1 always, so
     # the MPS is the hoop stress, by hand), rotated to Cartesian: the MPS pipeline counts 36
-    from femshell import stress
+    from femshell.fem import stress
 
     def mps(x, y):
         t = np.arctan2(y, x)

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from conftest import TINY_CAP as CAP, TINY_TAU as TAU, validation_script
-from femshell.mesh import polar_mesh, recipe_for
-from femshell.model import ShellModel
-from femshell.path import indent, indenter_dofs, pressurize
-from femshell.wrinkling import (STABILITY_COLUMNS, OnsetMonitor, OnsetNotFound, _Bracketed,
-                                axisymmetric_newton, axisymmetry_defect, find_onset,
-                                imperfection, locate_onset, mesh_rotation, switch_branch,
-                                wave_number)
+from femshell.fem.mesh import polar_mesh, recipe_for
+from femshell.fem.model import ShellModel
+from femshell.solve.path import indent, indenter_dofs, pressurize
+from femshell.wrinkling import (STABILITY_COLUMNS, OnsetMonitor, OnsetNotFound,
+                                axisymmetric_newton, axisymmetry_defect, find_onset, imperfection,
+                                locate_onset, mesh_rotation, switch_branch, wave_number)
+from femshell.wrinkling.onset import _Bracketed
 
 
 def _polar(mesh):
@@ -144,7 +144,7 @@ def _small_cap():
 
 @pytest.mark.slow
 def test_small_cap_onset_and_branch_switch():
-    # 1D NT (femshell.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)): delta_c =
+    # 1D NT (femshell.reference.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)): delta_c =
     # 3.6358, m_c = 10.  Measured on this mesh (10k triangles, ~4 min here): delta_c = 3.5600
     # (-2.1 %), m_c = 12 (bracket [3.559375, 3.560547], 2 negative eigenvalues there, m = 11
     # next; at tol = 1e-3 alone 4 were negative: the neutral curve is flat); the bisection
@@ -183,7 +183,7 @@ def test_small_cap_onset_and_branch_switch():
 # ---------------------------------------------------------------------------------------------
 
 def test_onset_band_recipe_brackets_the_1d_onset_within_one_percent():
-    # 1D NT for this cap (femshell.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
+    # 1D NT for this cap (femshell.reference.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
     # delta_c = 3.6358, m_c = 10; 1 % above it m = 9..12 are unstable (8 negative eigenvalues).
     # On recipe_for(..., onset_band=True) (h_band = 0.15 tau^(-1/3) = 0.038 on rho <= 1.5,
     # 256 sectors) the 2D branch must be stable 1 % below delta_c and unstable 1 % above, and
@@ -295,7 +295,7 @@ def _neutral_fixture(monkeypatch, small):
     class Cons:
         Z = sp.identity(8, format="csr")
 
-    monkeypatch.setattr(wr, "wave_number", lambda model, mode, radii=None: 20)
+    monkeypatch.setattr(wr.follow, "wave_number", lambda model, mode, radii=None: 20)
     follower = wr.BranchFollower.__new__(wr.BranchFollower)
     follower.model, follower.radii, follower._tangent = Model(), None, {}
     return follower, Cons, K
@@ -328,7 +328,7 @@ def test_wrinkle_amplitude_is_the_amplitude_equations_minimizer(monkeypatch):
             def restrict(self, x):
                 return np.asarray(x, dtype=float)
 
-        monkeypatch.setattr(wr, "imperfection",
+        monkeypatch.setattr(wr.switch, "imperfection",
                             lambda *a, **k: (np.array([1.0, 0.0, 0.0]), {}))
         return wr.wrinkle_amplitude(Model(), Cons(), np.zeros(3), None, Problem())
 

@@ -2,7 +2,7 @@
 
 The paper's default cap (tau = 188.83, nu = 0.3, L / l_p = 14.967) is pressurized, then indented to
 delta = 0.5, 1, 2 by a point indenter or the 5 mm flat punch (a = 0.0935 l_p).  On the axisymmetric
-branch the 2D solution must agree with :mod:`femshell.axisym` (its forces are converged to ~1e-8
+branch the 2D solution must agree with :mod:`femshell.reference.axisym` (its forces are converged to ~1e-8
 relative: refine = 1 and 2 agree to 8 digits).  For each element, indenter, mesh family and level
 this script records the indentation force F(delta), the pressurized pole deflection W_p(0), their
 errors against 1D, the observed convergence rates, and the profiles W(rho), sigma_rr(rho),
@@ -12,7 +12,7 @@ sigma_tt(rho) along two rays (theta = 0 and an off-axis ray); it writes ``compar
 Mesh families (``--meshes``):
 
 ``resolved`` (default)
-    :func:`femshell.mesh.recipe_for` with the indenter's own length scale resolved at every level:
+    :func:`femshell.fem.mesh.recipe_for` with the indenter's own length scale resolved at every level:
     point indenter ``h_pole = 0.25 tau^(-3/2) 2^-level`` (the Foppl core, where the membrane's
     ``sigma ~ rho^(-2/3)`` gives way to bending, at ``rho ~ tau^(-3/2)`` = 3.9e-4 here); flat punch
     rim spacing ``0.4 (2^(1/2) / tau) 2^-level`` (the bending boundary layer at the contact rim,
@@ -49,7 +49,7 @@ PROFILE_RANGE = (0.25, 6.0)
 def indenter_recipe(cap, tau, level, indenter, punch_radius=None, mesh="resolved", m_max=24,
                     delta_max=max(DEPTHS)):
     """The polar mesh recipe of one case (see the module notes for the two families)."""
-    from femshell.mesh import recipe_for
+    from femshell.fem.mesh import recipe_for
 
     a = punch_radius if indenter == "flat" else None
     if mesh == "resolved":           # recipe_for resolves the indenter zone itself now
@@ -67,10 +67,10 @@ def indenter_recipe(cap, tau, level, indenter, punch_radius=None, mesh="resolved
 
 
 def run_case(element, level, indenter, tau, nu, cap, punch, mesh_family):
-    from femshell.mesh import mesh_quality, polar_mesh
-    from femshell.model import ShellModel
-    from femshell.newton import NewtonFailure
-    from femshell.path import PathFailure, indent, pressurize
+    from femshell.fem.mesh import mesh_quality, polar_mesh
+    from femshell.fem.model import ShellModel
+    from femshell.solve.newton import NewtonFailure
+    from femshell.solve.path import PathFailure, indent, pressurize
 
     a = punch if indenter == "flat" else None
     recipe = indenter_recipe(cap, tau, level, indenter, punch, mesh_family)
@@ -115,7 +115,7 @@ def run_case(element, level, indenter, tau, nu, cap, punch, mesh_family):
 
 
 def reference_1d(indenter, tau, nu, cap, punch, rho):
-    from femshell.axisym import indentation_path
+    from femshell.reference.axisym import indentation_path
 
     refs = indentation_path(DEPTHS, tau, nu, cap_radius=cap, indenter=indenter,
                             punch_radius=punch if indenter == "flat" else None)
@@ -141,7 +141,7 @@ def _compare(case, ref):
 
 
 def main(argv=None):
-    from femshell.scene import capillary_length, dimensionless_pressure
+    from femshell.io.scene import capillary_length, dimensionless_pressure
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", nargs="?", default="validation/reports/compare_1d")
@@ -193,7 +193,7 @@ def main(argv=None):
     for case in results:
         _compare(case, refs[case["indenter"]])
     try:
-        from femshell.axisym import delta_c_membrane
+        from femshell.reference.axisym import delta_c_membrane
 
         meta["delta_c_inf"] = float(delta_c_membrane(nu))
     except Exception as err:  # the report does not depend on it
@@ -219,7 +219,7 @@ def _report(meta, results, refs, out):
              f"L/l_p = {meta['cap_radius']:.3f}, punch a = {meta['punch_radius']:.4f} l_p)", "",
              "Written by `validation/compare_1d.py`.  Force errors are signed, F_2D / F_1D - 1; "
              "rates are log2 of the ratio of |errors| of consecutive levels (mesh size halves per "
-             "level).  1D reference forces (femshell.axisym, converged to ~1e-8): "
+             "level).  1D reference forces (femshell.reference.axisym, converged to ~1e-8): "
              + "; ".join(f"{k}: F(0.5, 1, 2) = " + ", ".join(f"{f:.8f}" for f in v["force"])
                          for k, v in refs.items())
              + f"; pressurized W_p(0) = {meta['pole_pressurized_1d']:.7f}.", ""]

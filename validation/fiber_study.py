@@ -4,7 +4,7 @@ For every saved depth of a run folder (``femshell run`` with ``[outputs] wrinkle
 wrinkles are counted on the minimum principal stress (MPS) of the mid-surface (membrane
 stress), the top (outer) and the bottom (inner) fiber, each sampled by P1 interpolation ("fe")
 and at the nearest vertex ("nearest", as the paper's griddata), ring by ring
-(:func:`femshell.postprocess.wrinkles_of_state`).  The reference of each ring is the dominant
+(:func:`femshell.post.fields.wrinkles_of_state`).  The reference of each ring is the dominant
 azimuthal mode (m >= 1) of the deflection ``W`` itself on that ring -- the wrinkle, by
 definition -- P1-interpolated from its vertex values at 4096 points.  Per variant: rings counted
 wrinkled, rings whose count equals the reference (exact / within 1), the median uncertainty
@@ -50,9 +50,9 @@ def deflection_modes(model, x, radii, n_theta=4096):
 
 
 def study_run(run_dir: Path) -> list[dict]:
-    from femshell.postprocess import wrinkles_of_state
+    from femshell.post.fields import wrinkles_of_state
     from femshell.run import build_model
-    from femshell.scene import load_scene
+    from femshell.io.scene import load_scene
 
     scene = load_scene(run_dir / "scene.toml")
     _, model, _, _ = build_model(scene)

@@ -6,19 +6,19 @@ saved depth with wrinkled rings, the report compares the counted wave number ``m
 
     m_FT(rho) = tau^(1/2) rho (9.242 rho^2 / delta + 0.329 delta^(1/2) / rho^3)^(1/4)
 
-(:func:`femshell.theory.radial_wave_number`), ring by ring: the relative error
+(:func:`femshell.reference.theory.radial_wave_number`), ring by ring: the relative error
 ``m / m_FT - 1``, its median and maximum over the curvature-dominated region ``rho > rho_bar``
-(``rho_bar = 0.513 delta^(3/10)``, :func:`femshell.theory.crossover_radius`), pass/fail against
+(``rho_bar = 0.513 delta^(3/10)``, :func:`femshell.reference.theory.crossover_radius`), pass/fail against
 the target (every wrinkled ring with ``rho > rho_bar`` within 15 % of eqn:radialM; the target is
 set for tau = 188 at delta = 5 and 15, the other cases are graded against it for information),
 the local law eqn:localMlaw evaluated on femshell's own base state (the azimuthal means of the
-saved state, :func:`femshell.postprocess.base_state`: the finite-delta FT prediction the paper
+saved state, :func:`femshell.post.fields.base_state`: the finite-delta FT prediction the paper
 draws dashed in FIG:normalization, where the large-delta constants of eqn:radialM are not yet
 reached; ``--no-local-law`` skips it), the wrinkled zone femshell finds against
-:func:`femshell.theory.wrinkled_zone`, the normalized
-collapse (EQ:FFT_normalization, :func:`femshell.theory.normalize_wave_number`) and the onset
+:func:`femshell.reference.theory.wrinkled_zone`, the normalized
+collapse (EQ:FFT_normalization, :func:`femshell.reference.theory.normalize_wave_number`) and the onset
 (``summary.json`` "onset") against the 1D near-threshold analysis
-(:func:`femshell.near_threshold.near_threshold_onset`, same cap, indenter and tau) and the
+(:func:`femshell.reference.near_threshold.near_threshold_onset`, same cap, indenter and tau) and the
 paper's published ``m_NT``.
 
 It never invents numbers: a paper case without a run folder is reported "not run", a run folder
@@ -49,8 +49,8 @@ from pathlib import Path
 
 import numpy as np
 
-from femshell import theory
-from femshell.figures import plot_normalized, plot_wave_number_profiles, read_wrinkles, save_figure
+from femshell.reference import theory
+from femshell.io.figures import plot_normalized, plot_wave_number_profiles, read_wrinkles, save_figure
 
 #: The paper's FE study (section 4): (tau, delta).  tau as the paper's shell gives it.
 PAPER_CASES = ((188.8, 5.0), (188.8, 15.0), (188.8, 33.0), (188.8, 60.0), (944.2, 5.0),
@@ -202,14 +202,14 @@ def local_law(run) -> dict:
     ``K_curv = (1 - W0'')^2`` (eqn:Kcurv) and ``K_tens = sigma_rr0 (W1'/W1)^2`` (eqn:Ktens) from
     the azimuthal means of the saved state on the counting rings; ``m_curv`` drops ``K_tens``
     (the paper's edge argument).  ``m_W`` counts the troughs of the deflection itself on the
-    same rings (:func:`femshell.wrinkles.count_troughs` of the vertex values, nearest node, the
+    same rings (:func:`femshell.post.wrinkle_count.count_troughs` of the vertex values, nearest node, the
     MPS count's criterion): the cross-check that the MPS count counts wrinkles.  Problems (no
     scene.toml, no state, a mesh that does not match the state) go to ``run["problems"]`` and the
     depth is left out."""
-    from femshell.postprocess import base_state
+    from femshell.post.fields import base_state
     from femshell.run import build_model
-    from femshell.scene import SceneError, load_scene
-    from femshell.wrinkles import count_troughs, nearest_node_sampler, sample_rings
+    from femshell.io.scene import SceneError, load_scene
+    from femshell.post.wrinkle_count import count_troughs, nearest_node_sampler, sample_rings
 
     path = Path(run["path"])
     states = {}
@@ -473,7 +473,7 @@ _NT_CACHE: dict = {}
 
 def near_threshold_reference(run) -> dict:
     """1D NT onset for the run's cap, indenter and tau (computed once per parameter set)."""
-    from femshell.near_threshold import near_threshold_onset
+    from femshell.reference.near_threshold import near_threshold_onset
 
     key = (run["tau"], run["nu"], run["cap_radius"], run["indenter"], run["punch_radius"])
     if key not in _NT_CACHE:
@@ -490,7 +490,7 @@ def near_threshold_reference(run) -> dict:
     m_2d = (run["onset"] or {}).get("m_c")
     if "error" not in out and m_2d and int(m_2d) >= 2 and int(m_2d) != out["m_c"]:
         # the 1D neutral depth of the mode femshell picked: separates "wrong m" from "wrong delta"
-        from femshell.near_threshold import critical_depth
+        from femshell.reference.near_threshold import critical_depth
 
         try:
             out["delta_c_at_m_2d"] = float(critical_depth(
@@ -851,7 +851,7 @@ def build_report(run_dirs, out_dir, target=DEFAULT_TARGET, nt=True, local=True) 
 
 
 def _jsonable(value):
-    from femshell.rundir import _jsonable as plain
+    from femshell.io.rundir import _jsonable as plain
 
     return plain(value, drop=("wrinkles", "steps", "saved_steps", "summary", "local_law"))
 

@@ -3,8 +3,8 @@ r"""Is a slow Newton step a glide of the wrinkle pattern along the mesh?  Repeat
 A step on the wrinkled branch can hover at the residual's floor for tens of iterations, full steps
 accepted, the energy falling a little each time (paper-tau944-d5 past ``δ = 4.62``).  This script
 repeats such a step from a run folder: from the saved step ``STEP`` (the secant predictor through
-``STEP - 1`` and ``STEP``, as :func:`femshell.path.indent` makes it) to the depth ``DELTA`` by damped
-Newton (:func:`femshell.newton.newton`), and at every iterate whose gradient Newton evaluates prints
+``STEP - 1`` and ``STEP``, as :func:`femshell.solve.path.indent` makes it) to the depth ``DELTA`` by damped
+Newton (:func:`femshell.solve.newton.newton`), and at every iterate whose gradient Newton evaluates prints
 the amplitude and phase of the azimuthal mode ``m`` of ``W - <W>`` on a few rings (nearest node).
 A phase that moves by the same amount on every ring while the amplitudes stay put is a rigid
 rotation of the pattern (``Δθ = Δφ / m``): the nearly neutral mode of the polar mesh.
@@ -31,12 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-from femshell.model import EquilibriumProblem
-from femshell.newton import NEUTRAL_STOP_AFTER, NewtonFailure, newton
-from femshell.path import indenter_dofs
+from femshell.fem.model import EquilibriumProblem
+from femshell.solve.newton import NEUTRAL_STOP_AFTER, NewtonFailure, newton
+from femshell.solve.path import indenter_dofs
 from femshell.run import build_model
-from femshell.scene import load_scene
-from femshell.wrinkles import nearest_node_sampler, sample_rings
+from femshell.io.scene import load_scene
+from femshell.post.wrinkle_count import nearest_node_sampler, sample_rings
 
 N_THETA = 4096
 
@@ -59,7 +59,7 @@ def main(argv=None):
     ap.add_argument("--neutral-stop-after", type=int, default=NEUTRAL_STOP_AFTER)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG, format="%(message)s")
-    for name in ("femshell.linalg", "femshell.assembly", "femshell.mesh"):
+    for name in ("femshell.solve.linalg", "femshell.fem.assembly", "femshell.fem.mesh"):
         logging.getLogger(name).setLevel(logging.INFO)
 
     scene = load_scene(args.run / "scene.toml")

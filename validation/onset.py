@@ -2,11 +2,11 @@
 
 Taffetani & Vella, section 3: the axisymmetric indented cap loses stability at ``delta_c`` to a
 mode with ``m_c`` wrinkles.  For the default cap (tau = 188.83, nu = 0.3, clamped at L = 14.965,
-point indenter) the 1D NT analysis (:func:`femshell.near_threshold.near_threshold_onset`) gives
+point indenter) the 1D NT analysis (:func:`femshell.reference.near_threshold.near_threshold_onset`) gives
 ``delta_c = 2.994017``, ``m_c = 18``, with a very flat neutral curve (``delta_c(17, 18, 19) =
 2.99516, 2.99402, 2.99598``).  This script
 
-1. builds the polar mesh: :func:`femshell.mesh.recipe_for` at a level, optionally with the fine
+1. builds the polar mesh: :func:`femshell.fem.mesh.recipe_for` at a level, optionally with the fine
    zone replaced by a finer radial spacing ``h_fine`` out to ``fine_radius`` -- the hoop
    compression lives in a narrow band ``0.5 < rho < 1.5``, and a mesh that smears it is too
    stable (measured: ``recipe_for(level=0)``, h = 0.087, is still stable at delta = 3.2);
@@ -34,13 +34,13 @@ import time
 
 import numpy as np
 
-from femshell.mesh import polar_mesh, recipe_for
-from femshell.model import ShellModel
-from femshell.path import indenter_dofs, pressurize
+from femshell.fem.mesh import polar_mesh, recipe_for
+from femshell.fem.model import ShellModel
+from femshell.solve.path import indenter_dofs, pressurize
 from femshell.wrinkling import find_onset, switch_branch
 
 TAU, NU, CAP = 188.83, 0.3, 14.965
-#: 1D NT reference (femshell.near_threshold.near_threshold_onset(TAU, NU, cap_radius=CAP)).
+#: 1D NT reference (femshell.reference.near_threshold.near_threshold_onset(TAU, NU, cap_radius=CAP)).
 NT_DELTA_C, NT_M_C = 2.994017, 18
 
 

@@ -1,6 +1,6 @@
 """Near-threshold band of the mesh: the 2D onset against the 1D NT analysis, per radial spacing.
 
-Why the band exists (femshell.mesh.ONSET_SPACING): on a mesh too coarse in the band where the
+Why the band exists (femshell.fem.mesh.ONSET_SPACING): on a mesh too coarse in the band where the
 wrinkles appear at onset (0.4 < rho < 1.3 for tau = 60 ... 1888), the discrete wrinkling modes
 of Morley + P2 lock -- they cannot follow the curved shell without stretching -- and the
 axisymmetric branch stays stable far past the 1D ``delta_c``; on a finer band Morley's own
@@ -15,7 +15,7 @@ Run::
     python validation/onset_band.py OUT_DIR [--tau 188.83] [--cap 14.966] [--flat 0.09354]
         [--m-max 88] [--h-band 0.087 0.04 0.026] [--factors 0.98 0.99 1.0 1.01]
 
-``--h-band recipe`` uses :func:`femshell.mesh.recipe_for` with ``onset_band=True`` as it is,
+``--h-band recipe`` uses :func:`femshell.fem.mesh.recipe_for` with ``onset_band=True`` as it is,
 ``none`` without the band (``onset_band=False``: ``h_fine`` there, ``max_radial_aspect = 4``), a
 number replaces the recipe's ``h_band`` (keeping its ``max_radial_aspect = 2``).
 Writes ``onset_band.json`` and ``onset_band.md`` in OUT_DIR.
@@ -30,12 +30,13 @@ import time
 
 import numpy as np
 
-from femshell.axisym import Indentation
-from femshell.mesh import polar_mesh, recipe_for, ring_radii, ring_sectors
-from femshell.model import ShellModel
-from femshell.near_threshold import _DepthScan, near_threshold_onset
-from femshell.path import indent, indenter_dofs, pressurize
-from femshell.wrinkling import _stability, axisymmetric_newton
+from femshell.reference.axisym import Indentation
+from femshell.fem.mesh import polar_mesh, recipe_for, ring_radii, ring_sectors
+from femshell.fem.model import ShellModel
+from femshell.reference.near_threshold import _DepthScan, near_threshold_onset
+from femshell.solve.path import indent, indenter_dofs, pressurize
+from femshell.wrinkling import axisymmetric_newton
+from femshell.wrinkling.onset import _stability
 
 
 def unstable_1d(scan, delta, m_top):

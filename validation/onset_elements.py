@@ -5,7 +5,7 @@ L / l_p = 14.967) the 2D FE onset and the 1D near-threshold analysis of the same
 within +-1 and delta_c within 1 %.  The 1D NT neutral curve there is very flat (delta_c(m) =
 2.74124 at m = 18, 2.74425 at m = 20: 0.11 % apart), so the 2D pick of m_c is decided by
 differences far below the discretization error of delta_c itself.  This script measures, per
-variant of the mesh recipe (``femshell.mesh.recipe_for(..., onset_band=True)`` at a ``level``,
+variant of the mesh recipe (``femshell.fem.mesh.recipe_for(..., onset_band=True)`` at a ``level``,
 with recipe fields replaced) and deflection element:
 
 1. the 2D axisymmetric branch at ``f * delta_c^1D`` for the given factors (damped Newton to the
@@ -35,15 +35,15 @@ import time
 
 import numpy as np
 
-from femshell.mesh import mesh_quality, polar_mesh, recipe_for, ring_radii, ring_sectors
-from femshell.model import ShellModel
-from femshell.path import pressurize
+from femshell.fem.mesh import mesh_quality, polar_mesh, recipe_for, ring_radii, ring_sectors
+from femshell.fem.model import ShellModel
+from femshell.solve.path import pressurize
 from femshell.wrinkling import locate_onset
 
 HERE = pathlib.Path(__file__).resolve().parent
 
 #: The default cap (femshell/scenes/default.toml) and its 1D NT onset
-#: (femshell.near_threshold.near_threshold_onset(TAU, 0.3, cap_radius=CAP, indenter="flat",
+#: (femshell.reference.near_threshold.near_threshold_onset(TAU, 0.3, cap_radius=CAP, indenter="flat",
 #: punch_radius=PUNCH)).
 TAU, CAP, PUNCH, M_MAX = 188.83099019266635, 14.966629547095765, 0.09354143466934854, 88
 DELTA_C_1D, M_C_1D = 2.74124, 18
@@ -154,7 +154,7 @@ def main(argv=None):
     if unknown:
         parser.error(f"unknown variant(s) {unknown}; choose from {sorted(VARIANTS)}")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    for name in ("skfem", "femshell.assembly"):
+    for name in ("skfem", "femshell.fem.assembly"):
         logging.getLogger(name).setLevel(logging.WARNING)
     args.out.mkdir(parents=True, exist_ok=True)
     for variant in args.variants:

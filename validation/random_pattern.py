@@ -11,7 +11,7 @@ energy landscape of this discretization prefers at that depth?  From a finished 
    deflections (``femshell.wrinkling.imperfection(kind="random")``, amplitude ``--amplitude``
    times delta), solved by damped Newton;
 3. the inertia of the result, its energy against the run's own final state, and both wrinkle
-   counts ring by ring (``femshell.postprocess.wrinkles_of_state``, the run's fiber).
+   counts ring by ring (``femshell.post.fields.wrinkles_of_state``, the run's fiber).
 
 Run::
 
@@ -32,13 +32,14 @@ import time
 
 import numpy as np
 
-from femshell.model import EquilibriumProblem
-from femshell.newton import newton
-from femshell.path import indenter_dofs
-from femshell.postprocess import wrinkles_of_state
+from femshell.fem.model import EquilibriumProblem
+from femshell.solve.newton import newton
+from femshell.solve.path import indenter_dofs
+from femshell.post.fields import wrinkles_of_state
 from femshell.run import build_model
-from femshell.scene import load_scene
-from femshell.wrinkling import _stability, axisymmetric_newton, imperfection, wave_number
+from femshell.io.scene import load_scene
+from femshell.wrinkling import axisymmetric_newton, imperfection, wave_number
+from femshell.wrinkling.onset import _stability
 
 
 def main(argv=None):

@@ -1,7 +1,7 @@
 r"""Ring profiles of a saved step: the deflection ``W`` beside the minimum principal stress.
 
 The wrinkle count (``wrinkles.csv``) is the number of troughs of the MPS on each ring
-(:func:`femshell.wrinkles.count_troughs`).  Where that count and the MPS's FFT peak disagree by a
+(:func:`femshell.post.wrinkle_count.count_troughs`).  Where that count and the MPS's FFT peak disagree by a
 factor of two (``m_err`` in the FT report), this script shows what the shell itself does: it
 samples ``W - <W>_ring`` (the wrinkles proper) and the MPS field of the VTK series on a few rings
 (nearest node, as the paper's griddata) and gives, per ring and field, the trough count and the
@@ -27,8 +27,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import meshio  # noqa: E402
 import numpy as np  # noqa: E402
 
-from femshell.export import read_pvd  # noqa: E402
-from femshell.wrinkles import (count_troughs, nearest_node_sampler, ring_angles,  # noqa: E402
+from femshell.io.export import read_pvd  # noqa: E402
+from femshell.post.wrinkle_count import (count_troughs, nearest_node_sampler, ring_angles,  # noqa: E402
                                sample_rings)
 
 

@@ -1,7 +1,7 @@
-"""SER against the decade rule for femshell.newton's Levenberg--Marquardt shift, wrinkled solves.
+"""SER against the decade rule for femshell.solve.newton's Levenberg--Marquardt shift, wrinkled solves.
 
 The issue asks for damped steps with the switched-evolution-relaxation (SER) rule on the wrinkled
-branch.  :func:`femshell.newton.newton` has two rules for lowering its shift ``μ`` (relative to
+branch.  :func:`femshell.solve.newton.newton` has two rules for lowering its shift ``μ`` (relative to
 ``diag |K|``) after an iteration that did not have to raise it: ``shift_rule="decade"`` (the
 default, ``μ ← μ / 10``) and ``"ser"`` (``μ ← μ min(10, ‖R_new‖ / ‖R_old‖)``, Mulder & van Leer
 1985, Kelley & Keyes 1998); both backtrack on the energy (Armijo).  This script also runs
@@ -22,7 +22,7 @@ same starting points:
     (a-noise) plus seeded white noise on the vertex deflections instead (``imperfection(kind=
     "random")``, the follower's seed rule), which leaves the wave number free;
 (b) **steps**: from the decade rule's wrinkled state of (a), the depth ``δ_s + inc_1`` (tangent
-    predictor, as :func:`femshell.path.indent` after a perturbed step), then from the decade
+    predictor, as :func:`femshell.solve.path.indent` after a perturbed step), then from the decade
     rule's state there ``+ inc_2`` (secant predictor), ...;
 (c) **kick**: the first decade end state of (a)/(b) that is a saddle, perturbed by its lowest
     mode (``1e-2 δ``, as ``BranchFollower._escape``), and (c-noise) by white noise; if none is
@@ -84,15 +84,15 @@ def pseudo_transient(problem, y0, rtol=1e-9, max_iter=150, mu0=1e-4, mu_min=1e-8
 
     ``(K + μ D) p = -R`` (``D = diag |K|``, ``μ ~ 1 / Δt`` dimensionless), ``y ← y + p`` always;
     ``μ`` is raised tenfold from ``max(μ, mu0)`` until the factorization is positive definite
-    (:func:`femshell.newton._shifted_step`), and after an iteration that did not raise it
+    (:func:`femshell.solve.newton._shifted_step`), and after an iteration that did not raise it
     ``μ ← μ min(10, ‖R_new‖ / ‖R_old‖)`` (0 below ``mu_min``) -- SER (Mulder & van Leer 1985;
     Kelley & Keyes 1998, SIAM J. Numer. Anal. 35, 508).  Converged at ``r <= rtol``, or at an
     unshifted step ``<= stol (1 + ‖y‖_∞)`` with ``r <= rtol_stagnation``.  Returns a
-    :class:`femshell.newton.NewtonResult`; raises :class:`femshell.newton.NewtonFailure` on a
+    :class:`femshell.solve.newton.NewtonResult`; raises :class:`femshell.solve.newton.NewtonFailure` on a
     non-finite state or after ``max_iter`` steps.
     """
-    from femshell.linalg import shared_solver
-    from femshell.newton import NewtonFailure, NewtonResult, _shifted_step
+    from femshell.solve.linalg import shared_solver
+    from femshell.solve.newton import NewtonFailure, NewtonResult, _shifted_step
 
     y = np.array(y0, dtype=float)
     g, energy = problem.gradient(y), problem.energy(y)
@@ -136,7 +136,7 @@ def pseudo_transient(problem, y0, rtol=1e-9, max_iter=150, mu0=1e-4, mu_min=1e-8
 def counted_factorizations():
     """Count every numerical factorization (``SparseSolver.factorize`` calls, failed ones too)
     inside the block: ``with counted_factorizations() as count: ...; count[0]``."""
-    from femshell.linalg import SparseSolver
+    from femshell.solve.linalg import SparseSolver
 
     real, count = SparseSolver.factorize, [0]
 
@@ -159,7 +159,7 @@ class Cap:
     """Model, constraints, pressurized state and onset of the study's cap (cached in ``work``)."""
 
     def __init__(self, level, work):
-        from femshell.path import indenter_dofs, pressurize
+        from femshell.solve.path import indenter_dofs, pressurize
         from femshell.run import build_model
         from femshell.wrinkling import find_onset
 
@@ -196,14 +196,15 @@ class Cap:
         self.prescribed = self.constraints.with_prescribed(dofs, self.x_p[dofs])
 
     def at(self, delta):
-        """Constraints of depth ``delta`` (one ``Z`` for all, as :func:`femshell.path.indent`)."""
+        """Constraints of depth ``delta`` (one ``Z`` for all, as :func:`femshell.solve.path.indent`)."""
         dofs = self._dofs
         return self.prescribed.with_values(dofs, self.x_p[dofs] - delta * self._s[dofs])
 
     def state_record(self, cons, x, x_axi=None):
         """Inertia, wave numbers and asymmetry of the equilibrium ``x``; ``x_axi``: the
         axisymmetric equilibrium of the same depth, for the wave number of the wrinkles."""
-        from femshell.wrinkling import _stability, wave_number
+        from femshell.wrinkling import wave_number
+        from femshell.wrinkling.onset import _stability
 
         rec, _, _ = _stability(self.model, cons, x, 4, None, eigen=False)
         if rec["negative_eigenvalues"] > 0:     # how negative (a pattern's neutral rotation
@@ -222,7 +223,8 @@ class Cap:
     def kick(self, cons, x, delta, kind="mode", mode=None, kick=1):
         """The follower's perturbation of ``x``: its lowest mode (or ``mode``) or seeded white
         noise (``kind="random"``), ``max |dW| = 1e-2 δ``."""
-        from femshell.wrinkling import _kick_seed, imperfection
+        from femshell.wrinkling import imperfection
+        from femshell.wrinkling.follow import _kick_seed
 
         return imperfection(self.model, cons, x, kind, AMPLITUDE * delta,
                             seed=_kick_seed(0, delta, kick), mode=mode)
@@ -230,8 +232,8 @@ class Cap:
     def axisymmetric(self, delta, start):
         """The axisymmetric equilibrium at ``delta`` (a saddle past the onset) by plain Newton
         from the tangent predictor of the axisymmetric ``start``, or None if that fails."""
-        from femshell.newton import NewtonFailure
-        from femshell.path import tangent_predictor
+        from femshell.solve.newton import NewtonFailure
+        from femshell.solve.path import tangent_predictor
         from femshell.wrinkling import axisymmetric_newton
 
         cons = self.at(delta)
@@ -247,8 +249,8 @@ class Cap:
 
 def solve(cap, cons, x0, rule, max_iter, x_axi=None):
     """One solve of ``rule`` from the global state ``x0``: ``(record, x or None)``."""
-    from femshell.model import EquilibriumProblem
-    from femshell.newton import NewtonFailure, newton
+    from femshell.fem.model import EquilibriumProblem
+    from femshell.solve.newton import NewtonFailure, newton
 
     problem = EquilibriumProblem(cap.model, cons)
     y0 = cons.restrict(x0)
@@ -319,7 +321,7 @@ def run_case(cap, name, label, delta, cons, x0, rules, max_iter, cases, states, 
 
 
 def study(level, work, increments, rules, max_iter):
-    from femshell.path import tangent_predictor
+    from femshell.solve.path import tangent_predictor
 
     t_start = time.perf_counter()
     os.environ.pop("FEMSHELL_SHIFT_RULE", None)     # the preparation uses the default rule
@@ -513,7 +515,7 @@ def report(out):
              "Written by `validation/ser_study.py` (numbers measured by it; regenerate with "
              "`--report-only`).  Cap: tau = 60, nu = 0.3, L/l_p = 6, point indenter "
              "(validation/work_precision_wrinkled.py's scene), Morley + P2.  Rules: `decade` "
-             "(`femshell.newton.newton`'s default, `mu <- mu / 10`), `ser` (`shift_rule=\"ser\"`, "
+             "(`femshell.solve.newton.newton`'s default, `mu <- mu / 10`), `ser` (`shift_rule=\"ser\"`, "
              "`mu <- mu min(10, r_new / r_old)`), both with the Armijo backtracking; `ptc` "
              "(this script's `pseudo_transient`: SER shift, full steps, no line search).  "
              "`fact.`: every numerical factorization, rejected shifts included (`solves`: "

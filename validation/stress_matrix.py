@@ -1,16 +1,16 @@
 """Stress-test matrix of the 2D solver: tau x nu x element x indenter x depth x mesh.
 
 Every cell pressurizes the clamped cap and indents it through the library path
-(:func:`femshell.path.pressurize`, :func:`femshell.path.indent`, with ``on_step`` callbacks), with
-the solver settings of :class:`femshell.scene.SolverSpec` (defaults unless the cell says otherwise).
-The cell's scene is validated by :func:`femshell.scene.parse_scene`.  Nothing of the solver is
+(:func:`femshell.solve.path.pressurize`, :func:`femshell.solve.path.indent`, with ``on_step`` callbacks), with
+the solver settings of :class:`femshell.io.scene.SolverSpec` (defaults unless the cell says otherwise).
+The cell's scene is validated by :func:`femshell.io.scene.parse_scene`.  Nothing of the solver is
 re-implemented: two thin, temporary instruments observe it while a cell runs (and are removed after):
 
-* ``femshell.path.newton`` is wrapped, so that every Newton solve's ``history`` (also of the failed
-  attempts, from :class:`femshell.newton.NewtonFailure`) is kept, and every state it returns is
+* ``femshell.solve.path.newton`` is wrapped, so that every Newton solve's ``history`` (also of the failed
+  attempts, from :class:`femshell.solve.newton.NewtonFailure`) is kept, and every state it returns is
   checked for NaN/Inf before ``indent``/``pressurize`` can save it (a non-finite state stops the
   cell with :class:`NonFiniteState`, reported, never saved);
-* ``femshell.linalg.SparseSolver.factorize`` is wrapped, so that the PARDISO statistics of every
+* ``femshell.solve.linalg.SparseSolver.factorize`` is wrapped, so that the PARDISO statistics of every
   factorization (perturbed pivots, inertia) are counted.
 
 Recorded per cell: status (``converged``, or the failure message verbatim with its type), saved
@@ -23,8 +23,8 @@ conditioning of the reduced tangent at the last state (1-norm condition estimate
 ``||A||_1 ||A^-1||_1`` via :func:`scipy.sparse.linalg.onenormest`, of ``K_y`` and of the
 equilibrated ``S K_y S`` that Newton factorizes, the range of ``|diag K_y|``, the inertia), the
 force at every saved depth and its relative difference to the 1D axisymmetric solver
-(:func:`femshell.axisym.indentation_path`; valid while the 2D state is axisymmetric, which the
-wrinkle counter :func:`femshell.postprocess.wrinkles_of_state` checks at the last state).
+(:func:`femshell.reference.axisym.indentation_path`; valid while the 2D state is axisymmetric, which the
+wrinkle counter :func:`femshell.post.fields.wrinkles_of_state` checks at the last state).
 
 The tolerance study (group ``tolerance``) reruns the stiffest cells (tau = 1e4 and 1888, Morley,
 point and flat) with ``[solver] tol`` = 1e-10 and pairs them with their tol = 1e-9 cells: relative
@@ -63,12 +63,12 @@ from pathlib import Path
 
 import numpy as np
 
-from femshell.newton import NOISE_CEILING
+from femshell.solve.newton import NOISE_CEILING
 
 CAP = 0.8 / 0.05345224838248488      # L / l_p of the paper's cap at 1 kPa (14.967)
 PUNCH = 0.005 / 0.05345224838248488  # the 5 mm flat punch (0.0935 l_p)
 EPS = np.finfo(float).eps
-ROUNDOFF_BAND = 1e3 * EPS            # femshell.newton accepts a "flat" energy change within this,
+ROUNDOFF_BAND = 1e3 * EPS            # femshell.solve.newton accepts a "flat" energy change within this,
 # and up to NOISE_CEILING times it where its quadratic model predicts a change below it (noise)
 NOISE_BAND = NOISE_CEILING * ROUNDOFF_BAND
 OUT = Path(__file__).resolve().parent / "reports" / "stress_matrix"
@@ -226,9 +226,9 @@ class Instruments:
 
     @contextlib.contextmanager
     def installed(self):
-        import femshell.linalg as linalg
-        import femshell.path as path
-        from femshell.newton import NewtonFailure
+        import femshell.solve.linalg as linalg
+        import femshell.solve.path as path
+        from femshell.solve.newton import NewtonFailure
 
         real_newton, real_factorize = path.newton, linalg.SparseSolver.factorize
         inst = self
@@ -303,7 +303,7 @@ def conditioning(problem, y):
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from femshell.linalg import factorize
+    from femshell.solve.linalg import factorize
 
     K = sp.csr_matrix(problem.hessian(y))
     d = np.abs(K.diagonal())
@@ -334,7 +334,7 @@ def conditioning(problem, y):
 
 def reference_forces(cell, depths):
     """1D axisymmetric forces at ``depths`` (None entries where the 1D solver failed)."""
-    from femshell.axisym import indentation_path
+    from femshell.reference.axisym import indentation_path
 
     t0 = time.perf_counter()
     try:
@@ -349,7 +349,7 @@ def reference_forces(cell, depths):
 
 
 def wrinkle_summary(model, x, delta):
-    from femshell.postprocess import wrinkles_of_state
+    from femshell.post.fields import wrinkles_of_state
 
     wc = wrinkles_of_state(model, x, delta)
     m = wc.m[wc.wrinkled]
@@ -363,10 +363,10 @@ def wrinkle_summary(model, x, delta):
 
 def build(cell):
     """Scene (validated), mesh, model and clamped-edge constraints of a cell."""
-    from femshell.mesh import mesh_quality, polar_mesh, recipe_for
-    from femshell.model import ShellModel
+    from femshell.fem.mesh import mesh_quality, polar_mesh, recipe_for
+    from femshell.fem.model import ShellModel
     from femshell.run import mesh_recipe
-    from femshell.scene import parse_scene, resolved_m_max
+    from femshell.io.scene import parse_scene, resolved_m_max
 
     scene = parse_scene(cell.scene_dict())
     recipe = mesh_recipe(scene)
@@ -384,7 +384,7 @@ def build(cell):
 
 def run_cell(cell, reference=True, wrinkles=True, keep_states=False):
     """Run one cell; never raises (a failure is the ``status`` and ``message`` of the result)."""
-    from femshell.path import indent, pressurize
+    from femshell.solve.path import indent, pressurize
 
     row = dict(cell=cell.name, **dataclasses.asdict(cell))
     row["depths"] = list(cell.depths)

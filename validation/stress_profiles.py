@@ -4,7 +4,7 @@ Taffetani & Vella, section 2c: at ``delta = 4`` the unbounded, point-indented sh
 radial stress that is tensile everywhere, and a hoop stress that is compressive in an annulus
 ``0.5 <~ rho <~ 1.3``; as ``tau`` grows both approach the membrane limit (``tau = inf``).
 
-This script solves the axisymmetric shallow-shell equations (:mod:`femshell.axisym`) for
+This script solves the axisymmetric shallow-shell equations (:mod:`femshell.reference.axisym`) for
 ``tau = 100, 1000, 1e4`` and the membrane, and writes into the output folder
 
 - ``stress_profiles.png``: sigma_rr and sigma_tt against rho, one curve per tau, and the
@@ -22,7 +22,7 @@ import sys
 
 import numpy as np
 
-from femshell.axisym import stress_profiles
+from femshell.reference.axisym import stress_profiles
 
 DELTA = 4.0
 TAUS = (100.0, 1000.0, 1e4, np.inf)

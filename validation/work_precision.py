@@ -8,7 +8,7 @@ a point indenter to delta = 1 (one depth only, to keep it cheap), for every defl
   retry at a looser Newton tolerance if the first one fails), and separately the set-up time
   (``ShellModel`` + ``clamped_edge``); the load average ``os.getloadavg()`` before and after;
 * dofs, triangles, Newton iterations and indentation steps;
-* the signed force error ``F_2D / F_1D - 1`` against :func:`femshell.axisym.indentation_path`
+* the signed force error ``F_2D / F_1D - 1`` against :func:`femshell.reference.axisym.indentation_path`
   (converged to ~1e-8);
 * the hoop-stress error ``max |sigma_tt,2D - sigma_tt,1D|`` on ``0.25 <= rho <= 6`` along the ray
   ``theta = 0``, relative to ``max |sigma_tt,1D|`` there (2D stress: the P1 L2 projection of
@@ -72,7 +72,7 @@ SKIP_ALWAYS = {("argyris", "P2", 0): "Argyris level 0 excluded by the study plan
 
 def reference(tau=TAU, nu=NU, cap=CAP, delta=DELTA):
     """The 1D reference at ``delta``: force and the hoop stress on the comparison ray."""
-    from femshell.axisym import indentation_path
+    from femshell.reference.axisym import indentation_path
 
     rho = np.linspace(PROFILE_RANGE[0], PROFILE_RANGE[1], N_PROBE)
     state = indentation_path([delta], tau, nu, cap_radius=cap, indenter=INDENTER)[0]
@@ -82,9 +82,9 @@ def reference(tau=TAU, nu=NU, cap=CAP, delta=DELTA):
 
 def _warm_up():
     """Untimed: load the solver backend (MKL), build both elements once on the level -2 mesh."""
-    from femshell.mesh import polar_mesh
-    from femshell.model import ShellModel
-    from femshell.path import pressurize
+    from femshell.fem.mesh import polar_mesh
+    from femshell.fem.model import ShellModel
+    from femshell.solve.path import pressurize
 
     mesh = polar_mesh(compare_1d.indenter_recipe(CAP, TAU, -2, INDENTER))
     for element in ("morley", "argyris"):
@@ -99,10 +99,10 @@ def recipe(level):
 
 def run_case(element, inplane, level, ref=None, tau=TAU, nu=NU, cap=CAP, delta=DELTA):
     """One work-precision case; returns its record (a JSON-able dict)."""
-    from femshell.mesh import mesh_quality, polar_mesh
-    from femshell.model import ShellModel
-    from femshell.newton import NewtonFailure
-    from femshell.path import PathFailure, indent, pressurize
+    from femshell.fem.mesh import mesh_quality, polar_mesh
+    from femshell.fem.model import ShellModel
+    from femshell.solve.newton import NewtonFailure
+    from femshell.solve.path import PathFailure, indent, pressurize
 
     if ref is None:
         ref = reference(tau, nu, cap, delta)
@@ -155,7 +155,7 @@ def run_case(element, inplane, level, ref=None, tau=TAU, nu=NU, cap=CAP, delta=D
 
 def _predict(prev, level):
     """Wall time of ``level`` extrapolated from the previous level's record ``prev``."""
-    from femshell.mesh import mesh_quality, polar_mesh
+    from femshell.fem.mesh import mesh_quality, polar_mesh
 
     tri = mesh_quality(polar_mesh(recipe(level)))["triangles"]
     return prev["wall_s"] * (tri / prev["triangles"]) ** TIME_EXPONENT, int(tri)
@@ -281,7 +281,7 @@ def report(meta, cases, skipped, out):
     lines = [f"# Work-precision: error against wall time (tau = {meta['tau']:.2f}, nu = {meta['nu']}, "
              f"L/l_p = {meta['cap_radius']:.3f}, point indenter, delta = {meta['delta']:g})", "",
              "Written by `validation/work_precision.py`.  Axisymmetric branch only: the 2D model "
-             "against the converged 1D solution (`femshell.axisym.indentation_path`, converged to "
+             "against the converged 1D solution (`femshell.reference.axisym.indentation_path`, converged to "
              f"~1e-8; F_1D(delta = 1) = {meta['force_1d']:.8f}, computed in "
              f"{meta['reference_1d_s']:.1f} s).  Meshes: compare_1d's `resolved` point-indenter "
              "recipe (`indenter_recipe`, sized for delta_max = 2, pole spacing 0.25 tau^(-3/2) "

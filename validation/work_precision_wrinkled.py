@@ -116,7 +116,7 @@ onset_tol = 1e-2
 def parse(element, inplane, level):
     import tomllib
 
-    from femshell.scene import parse_scene
+    from femshell.io.scene import parse_scene
 
     return parse_scene(tomllib.loads(scene_text(element, inplane, level)))
 
@@ -124,7 +124,7 @@ def parse(element, inplane, level):
 def energy_pressurized_1d(tau=TAU, nu=NU, cap=CAP):
     """Energy of the pressurized (delta = 0) cap by the converged 1D solver (~1 s): an exact
     value for the 2D ``E_p``, which every case's total energy carries."""
-    from femshell.axisym import solve_cap
+    from femshell.reference.axisym import solve_cap
 
     return float(solve_cap(tau, nu, cap, 0.0).energy)
 
@@ -331,7 +331,7 @@ def run_case(element, inplane, level, work, predicted_s=None):
 
 
 def _triangles(element, inplane, level):
-    from femshell.mesh import load_or_build, mesh_quality
+    from femshell.fem.mesh import load_or_build, mesh_quality
     from femshell.run import mesh_recipe
 
     return int(mesh_quality(load_or_build(mesh_recipe(parse(element, inplane, level))))

@@ -51,7 +51,7 @@ indentation force within 2e-10 relative, the same wave number -- the states diff
 decrement stayed above round-off while steps of 1e-3 crawled on (100 iterations, a failure); the
 three-flat-steps rule stopped that one after 19 iterations at ``r = 1.9e-8``).  And, after
 :data:`NEUTRAL_STOP_AFTER` iterations, when ``r <= rtol_stagnation`` and the full step's Newton
-decrement without its nearly neutral mode (:func:`femshell.stability.without_neutral_mode`) is
+decrement without its nearly neutral mode (:func:`femshell.solve.stability.without_neutral_mode`) is
 below the round-off of what the energy sums, ``1e3 eps (|bending| + |stretching| + |pressure
 work|)`` (``problem.energy_scale``, else ``|E|``): the state is an equilibrium but for the
 pattern's rotation against the mesh.  Measured on paper-tau944-d5's step 4.616 -> 4.691
@@ -75,7 +75,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from .linalg import EquilibratedFactor, equilibrated, shared_solver
+from femshell.solve.linalg import EquilibratedFactor, equilibrated, shared_solver
 
 __all__ = ["NewtonFailure", "NewtonResult", "newton", "ENERGY_ROUND_OFF"]
 
@@ -98,7 +98,7 @@ ENERGY_ROUND_OFF = 1e3 * np.finfo(float).eps
 NOISE_CEILING = 100.0
 
 #: Default ``rtol_stagnation``: the scaled residual accepted where a step stagnates at round-off
-#: (also what :meth:`NewtonResult.settled` times a step by, in :func:`femshell.path.indent`).
+#: (also what :meth:`NewtonResult.settled` times a step by, in :func:`femshell.solve.path.indent`).
 RTOL_STAGNATION = 1e-6
 
 
@@ -208,9 +208,9 @@ def _reused_step(K, g, cache, rtol=1e-6, max_krylov=3):
 
 def _without_neutral_mode(K, cache, p):
     """``p`` without its component along a nearly neutral mode of ``K``
-    (:func:`femshell.stability.without_neutral_mode`), or None; ``cache = (factor of S K S, s)``
+    (:func:`femshell.solve.stability.without_neutral_mode`), or None; ``cache = (factor of S K S, s)``
     is the step's own factorization."""
-    from .stability import without_neutral_mode
+    from femshell.solve.stability import without_neutral_mode
 
     q, rho = without_neutral_mode(K, EquilibratedFactor(*cache), p)   # K⁻¹ = S (S K S)⁻¹ S
     if q is not None:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scene import Scene, scene_to_toml
+from femshell.io.scene import Scene, scene_to_toml
 
 __all__ = ["RunDirError", "RunDir", "write_atomic"]
 
@@ -183,7 +183,7 @@ class RunDir:
     PENDING_ARRAYS = PENDING_ARRAYS
 
     def save_pending(self, record: dict) -> Path:
-        """Keep the work since the last converged step (:func:`femshell.path.indent`'s
+        """Keep the work since the last converged step (:func:`femshell.solve.path.indent`'s
         ``on_pending`` record: numbers and the optional arrays :data:`PENDING_ARRAYS`) in
         ``states/pending.npz``, replacing the one before."""
         record = dict(record)

@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .model import EquilibriumProblem
-from .newton import RTOL_STAGNATION, NewtonFailure, newton
+from femshell.fem.model import EquilibriumProblem
+from femshell.solve.newton import RTOL_STAGNATION, NewtonFailure, newton
 
 __all__ = ["PressurizedState", "pressurize", "PathFailure", "indenter_dofs", "indent"]
 
@@ -46,8 +46,8 @@ def pressurize(model, constraints, pressure_steps=2, y0=None, on_step=None, **ne
 
     Parameters
     ----------
-    model : femshell.model.ShellModel
-    constraints : femshell.model.Constraints
+    model : femshell.fem.model.ShellModel
+    constraints : femshell.fem.model.Constraints
         Usually ``model.clamped_edge()``.
     pressure_steps : int or sequence of float, default 2
         Number of equal load steps, or the increasing load factors themselves (ending at 1).
@@ -59,7 +59,7 @@ def pressurize(model, constraints, pressure_steps=2, y0=None, on_step=None, **ne
         Called after each converged load step as ``on_step(record, x)`` (``x`` the global state),
         so that a caller can write each step as it completes.
     **newton_options
-        Passed to :func:`femshell.newton.newton` (``rtol``, ``max_iter``, ...).
+        Passed to :func:`femshell.solve.newton.newton` (``rtol``, ``max_iter``, ...).
 
     Returns
     -------
@@ -67,7 +67,7 @@ def pressurize(model, constraints, pressure_steps=2, y0=None, on_step=None, **ne
 
     Raises
     ------
-    femshell.newton.NewtonFailure
+    femshell.solve.newton.NewtonFailure
         If a load step does not converge.
     """
     if np.ndim(pressure_steps) == 0:
@@ -130,7 +130,7 @@ def indenter_dofs(model, kind="point", punch_radius=None):
     s : ndarray, shape (n_dofs,)
         1 on the prescribed value dofs, 0 elsewhere: the prescribed values are ``x_p - δ s``.
     """
-    from .mesh import pole_vertex, punch_vertices
+    from femshell.fem.mesh import pole_vertex, punch_vertices
 
     if kind == "point":
         vertices = np.atleast_1d(pole_vertex(model.mesh))
@@ -179,11 +179,11 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
         stability check's): then the predictor costs one solve.
     neutral : bool, default False
         Remove from ``dy`` its component along a nearly neutral mode of ``K_y``
-        (:func:`femshell.stability.without_neutral_mode`: a wrinkle pattern's rotation).
+        (:func:`femshell.solve.stability.without_neutral_mode`: a wrinkle pattern's rotation).
         Measured on the default scene's wrinkled steps 4 -> 4.51 -> 5: from this predictor 7
         Newton iterations each, from the secant 10 and 16.
     """
-    from .linalg import factorize
+    from femshell.solve.linalg import factorize
 
     K, K_y, factor = tangent if tangent is not None else (model.tangent(x), None, None)
     x_g = constraints.expand(constraints.restrict(x))
@@ -198,7 +198,7 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
             factor = factorize((K_y + 1e-8 * sp.diags(np.abs(K_y.diagonal()))).tocsr())
     dy = factor.solve(rhs)
     if neutral:
-        from .stability import without_neutral_mode
+        from femshell.solve.stability import without_neutral_mode
 
         q, _ = without_neutral_mode(K_y, factor, dy)
         dy = dy if q is None else q
@@ -213,7 +213,7 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
 #: 125 Newton iterations, 142 factorizations instead of 27, 144, 171 -- but it ended in another
 #: wrinkled minimum (energy 97.111 against 91.653, force 29.337 against 28.961 at delta = 15): the
 #: step length picks the branch, so 4 stays until the two states are understood.  A step stopped on
-#: round-off stagnation counts its settled iterations (:meth:`femshell.newton.NewtonResult.settled`):
+#: round-off stagnation counts its settled iterations (:meth:`femshell.solve.newton.NewtonResult.settled`):
 #: paper-tau944-d5 past delta = 3.82 settled after 1-2 iterations and crawled 6-8 more at residuals of
 #: 2-8e-7 to the stagnation stop, so counted by all of them its step stayed at 0.0124 (0.0124 per
 #: 155 s); counted by the settled ones it grew to 0.094 by delta = 4.06, and 3.890 -> 4.364 took 9
@@ -239,7 +239,7 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     Newton. The step grows by 1.5x after a fast convergence (at most :data:`FAST_ITERATIONS` Newton
     iterations), shrinks by 0.7x after a slow one (> 10), and halves on a failure (a step stopped on
     round-off stagnation counts the iterations until its residual stayed below ``rtol_stagnation``,
-    :meth:`femshell.newton.NewtonResult.settled`); below ``min_step`` the path stops with
+    :meth:`femshell.solve.newton.NewtonResult.settled`); below ``min_step`` the path stops with
     :class:`PathFailure`. With a ``follower``, a step's first attempt stops after
     :data:`STEP_MAX_ITERATIONS` iterations and the retries from the same state get ``max_iter``.
     Each target depth is landed on exactly.
@@ -270,7 +270,7 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         ``solve(cons, guess, retry=False, **newton_options)`` returns ``(x, iterations, residual,
         energy, settled)`` for each step, instead of damped Newton (``retry``: the attempt is a
         retry from the same state after a capped first attempt failed; ``settled``:
-        :meth:`femshell.newton.NewtonResult.settled`), and ``after_step(cons, delta, x)`` returns
+        :meth:`femshell.solve.newton.NewtonResult.settled`), and ``after_step(cons, delta, x)`` returns
         the state to keep -- ``x`` itself, or the minimum reached from it after perturbing a saddle
         -- and the columns it adds to the record (its ``energy`` and ``extra_iterations`` update the
         step's). After a perturbed step the next predictor is the tangent one (a secant through a

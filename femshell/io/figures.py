@@ -41,7 +41,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
-from . import theory  # noqa: E402
+from femshell.reference import theory  # noqa: E402
 
 __all__ = [
     "DPI",
@@ -200,10 +200,10 @@ def plot_mps_rings(theta, rings_values, radii, counts=None, delta=None, tau=None
     Parameters
     ----------
     theta : array_like
-        Angles in radians, shape ``(n_theta,)`` (e.g. :func:`femshell.wrinkles.ring_angles`).
+        Angles in radians, shape ``(n_theta,)`` (e.g. :func:`femshell.post.wrinkle_count.ring_angles`).
     rings_values : array_like
         Field on the rings, shape ``(n_rings, n_theta)``
-        (:func:`femshell.wrinkles.sample_rings`), units of ``p R``.
+        (:func:`femshell.post.wrinkle_count.sample_rings`), units of ``p R``.
     radii : array_like
         Ring radii ``rho``, shape ``(n_rings,)``.
     counts : array_like, optional
@@ -563,8 +563,8 @@ def _ring_figure(run_dir, wrinkles, tau, field, n_rings, n_theta):
     """MPS on ``n_rings`` wrinkled rings of the deepest wrinkled saved step, or None."""
     import meshio
 
-    from .export import read_pvd
-    from .wrinkles import nearest_node_sampler, ring_angles, sample_rings
+    from femshell.io.export import read_pvd
+    from femshell.post.wrinkle_count import nearest_node_sampler, ring_angles, sample_rings
 
     pvd = run_dir / "shell.pvd"
     if not pvd.exists():

@@ -74,7 +74,7 @@ MAX_SECTORS = 2**16
 #: Version of the construction; part of the cache key, so a change of algorithm rebuilds.
 MESH_FORMAT_VERSION = 1
 
-#: Near-threshold band: the 1D NT critical mode (femshell.near_threshold) has ``|W1| > 0.1 max``
+#: Near-threshold band: the 1D NT critical mode (femshell.reference.near_threshold) has ``|W1| > 0.1 max``
 #: on 0.39 < rho < 1.30 for tau = 60 ... 1888 (peak rho = 0.68 ... 0.81, half-width ~ 2
 #: tau^(-1/3)): the band ``rho <= 1.5`` gets the spacing ``min(ONSET_SPACING tau^(-1/2),
 #: ONSET_MODE_SPACING tau^(-1/3))``.  Two limits, both measured (Morley + P2, inertia of the 2D

@@ -6,7 +6,7 @@ such matrices and reports their inertia ``(n_pos, n_neg, n_zero)``, the numbers 
 negative and zero eigenvalues, which the damped Newton and the stability check need (Sylvester's
 law of inertia: the inertia of :math:`A = L D L^T` is that of :math:`D`).
 
-    from femshell.linalg import SparseSolver, factorize
+    from femshell.solve.linalg import SparseSolver, factorize
     F = factorize(K)                  # one matrix
     x = F.solve(b)                    # b of shape (n,) or (n, k)
     F.inertia                         # (n_pos, n_neg, n_zero), or None if the backend can't tell
@@ -61,7 +61,7 @@ name raises :class:`ValueError`.
 Examples
 --------
 >>> import scipy.sparse as sp
->>> from femshell.linalg import factorize
+>>> from femshell.solve.linalg import factorize
 >>> A = sp.diags([1.0, -2.0, 3.0]).tocsr()
 >>> F = factorize(A)
 >>> F.solve([1.0, 1.0, 1.0]).round(3).tolist()

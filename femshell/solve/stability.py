@@ -5,7 +5,7 @@ An equilibrium ``y`` of the constrained energy is a (strict) local minimum when 
 pairs, so the sign of a determinant misses them; femshell counts negative eigenvalues instead:
 
 - the **inertia** of an ``L D Lᵀ`` factorization (Sylvester's law), where the backend gives it
-  (PARDISO, or SuperLU with diagonal pivots: :mod:`femshell.linalg`);
+  (PARDISO, or SuperLU with diagonal pivots: :mod:`femshell.solve.linalg`);
 - the **lowest eigenpairs** by shift-invert Lanczos (:func:`scipy.sparse.linalg.eigsh`) in the
   Jacobi metric ``D = diag |K_ii|``: ``K φ = λ D φ``.  ``D`` is symmetric positive definite, so the
   signs of ``λ`` are those of ``K``'s eigenvalues (Sylvester again), while the scaling makes the
@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .linalg import factorize
+from femshell.solve.linalg import factorize
 
 __all__ = ["StabilityReport", "negative_eigenvalue_count", "lowest_eigenpairs",
            "nearest_eigenpair", "without_neutral_mode", "azimuthal_spectrum",
@@ -86,7 +86,7 @@ def lowest_eigenpairs(K, k: int = 4, shift: float | None = None, tol: float = 1e
     Shift-invert Lanczos about ``σ = shift`` (default: just below zero, ``-1e-6``, so that
     ``K - σ D`` is nonsingular at a stable state and the near-zero modes, which are the ones that
     matter near a bifurcation, are well separated and converge first).  The
-    factorization of ``K - σ D`` goes through :func:`femshell.linalg.factorize`.
+    factorization of ``K - σ D`` goes through :func:`femshell.solve.linalg.factorize`.
 
     Parameters
     ----------
@@ -141,7 +141,7 @@ def nearest_eigenpair(K, factor, iterations: int = 6, rtol: float = 1e-2, seed: 
     K : sparse matrix, shape (m, m)
         Symmetric reduced tangent.
     factor : Factor
-        A factorization of ``K`` (:func:`femshell.linalg.factorize`).
+        A factorization of ``K`` (:func:`femshell.solve.linalg.factorize`).
     iterations : int, default 6
         At most this many solves.
     rtol : float, default 1e-2
@@ -231,7 +231,7 @@ def azimuthal_spectrum(points, values, radii, n_theta: int = 1024) -> np.ndarray
     ndarray, shape (n_theta // 2 + 1,)
         Root-mean-square over rings of ``|ĉ_m|``, normalized per ring, for ``m = 0, 1, ...``.
     """
-    from .wrinkles import nearest_node_sampler, sample_rings
+    from femshell.post.wrinkle_count import nearest_node_sampler, sample_rings
 
     rings = sample_rings(nearest_node_sampler(points, values), np.asarray(radii, dtype=float),
                          n_theta)
@@ -252,8 +252,8 @@ def check_stability(model, constraints, x, k: int = 4, radii=None) -> StabilityR
 
     Parameters
     ----------
-    model : femshell.model.ShellModel
-    constraints : femshell.model.Constraints
+    model : femshell.fem.model.ShellModel
+    constraints : femshell.fem.model.Constraints
         The constraints ``x`` satisfies (clamped edge and indenter).
     x : ndarray, shape (n_dofs,)
     k : int

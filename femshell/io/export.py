@@ -16,7 +16,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from .rundir import write_atomic
+from femshell.io.rundir import write_atomic
 
 __all__ = ["VtkSeries", "read_pvd"]
 

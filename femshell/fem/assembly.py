@@ -1,6 +1,6 @@
 r"""Fast assembly of the FvK membrane residual and tangent, near the memory floor.
 
-:class:`~femshell.model.ShellModel` writes the energy once, as scikit-fem forms; assembling those
+:class:`~femshell.fem.model.ShellModel` writes the energy once, as scikit-fem forms; assembling those
 forms at every Newton iteration is generic per-quadrature-point tensor algebra followed by a
 COO -> CSR conversion (a sort).  :class:`MembraneAssembler` computes the *same* residual, tangent
 and energy -- the same quadrature, the same bases, round-off agreement -- with everything that does
@@ -18,7 +18,7 @@ Per iteration: gather the element dofs, a few small contractions, one ``np.binco
 and indexed writes of the block data into a copy of the template.  No sort, no COO.  The time is
 then memory traffic (the tangent's ``data`` alone is ``8 nnz`` bytes), not flops.
 
-The math (notation of :mod:`femshell.model`; Voigt-free, tensors ``2 x 2``)
+The math (notation of :mod:`femshell.fem.model`; Voigt-free, tensors ``2 x 2``)
 ---------------------------------------------------------------------------
 State at a quadrature point: ``ε = sym ∇U + ½ g ⊗ g + W I`` with ``g = ∇(ΠW)``, ``W = ΠW``;
 ``σ = c1 ε + c2 tr(ε) I`` with ``c1 = 1/(1+ν)``, ``c2 = ν/(1-ν²)`` (so ``C I = I/(1-ν)``).
@@ -126,7 +126,7 @@ def _selection(interpolant):
 
 
 class MembraneAssembler:
-    r"""Residual, tangent and energy of a :class:`~femshell.model.ShellModel`, fast.
+    r"""Residual, tangent and energy of a :class:`~femshell.fem.model.ShellModel`, fast.
 
     Returns exactly what ``model.residual`` / ``model.tangent`` / ``model.energy`` return (to
     round-off): full global vector / csr matrix, bending and load included.
@@ -528,7 +528,7 @@ class MembraneAssembler:
         ----------
         K : csr_matrix, shape (n_dofs, n_dofs)
             A tangent returned by this assembler (its pattern).
-        constraints : femshell.model.Constraints
+        constraints : femshell.fem.model.Constraints
 
         Returns
         -------

@@ -117,7 +117,7 @@ class Indenter:
 
 @dataclass(frozen=True)
 class MeshSpec:
-    """Element choice and mesh resolution (see :mod:`femshell.mesh` for the recipe)."""
+    """Element choice and mesh resolution (see :mod:`femshell.fem.mesh` for the recipe)."""
 
     element: str = "morley"
     inplane: str = "P2"
@@ -625,7 +625,7 @@ def schema_markdown() -> str:
 # Packaged scenes
 # --------------------------------------------------------------------------------------------
 
-_SCENES = Path(__file__).parent / "scenes"
+_SCENES = Path(__file__).parents[1] / "scenes"
 
 
 def packaged_scenes() -> dict[str, Path]:

@@ -1,7 +1,7 @@
 r"""Near-threshold (NT) analysis: linear stability of the axisymmetric state to ``cos(m theta)``.
 
 Paper section 3 (EQ:linear perturbation_dimension).  The axisymmetric equilibrium
-(:mod:`femshell.axisym`) is perturbed by
+(:mod:`femshell.reference.axisym`) is perturbed by
 
     W = W0 + W1(rho) cos(m theta),  U_r = U0 + U1(rho) cos(m theta),  U_theta = V1(rho) sin(m theta)
 
@@ -28,7 +28,7 @@ import dataclasses
 import numpy as np
 import scipy.linalg as sla
 
-from .axisym import UNBOUNDED_RADIUS, Indentation, RadialMesh, W_FIELD
+from femshell.reference.axisym import UNBOUNDED_RADIUS, Indentation, RadialMesh, W_FIELD
 
 __all__ = ["ModeForms", "NTOnset", "mode_forms", "is_stable", "near_threshold_onset",
            "critical_depth"]
@@ -106,7 +106,7 @@ def mode_forms(state):
 
     Parameters
     ----------
-    state : femshell.axisym.AxisymState
+    state : femshell.reference.axisym.AxisymState
         Equilibrium (mesh, tau, nu, indenter and dofs are read from it).
 
     Returns
@@ -181,7 +181,7 @@ def _mode_forms(setting, x, delta):
 
 
 def is_stable(state, m):
-    """Whether the axisymmetric ``state`` (from :func:`femshell.axisym.indentation_path`) is
+    """Whether the axisymmetric ``state`` (from :func:`femshell.reference.axisym.indentation_path`) is
     stable to the wave number ``m`` (an int >= 2, or an iterable of them)."""
     forms = mode_forms(state)
     ms = np.atleast_1d(m)
@@ -255,9 +255,9 @@ def near_threshold_onset(tau, nu=0.3, cap_radius=None, indenter="point", punch_r
         Dimensionless pressure and Poisson's ratio.
     cap_radius : float or None
         Clamped cap radius (l_p); None for the paper's unbounded shell, truncated at
-        ``outer_radius`` (see :func:`femshell.axisym.indentation_path`).
+        ``outer_radius`` (see :func:`femshell.reference.axisym.indentation_path`).
     indenter, punch_radius :
-        As in :func:`femshell.axisym.indentation_path`.
+        As in :func:`femshell.reference.axisym.indentation_path`.
 
     Returns
     -------
@@ -265,7 +265,7 @@ def near_threshold_onset(tau, nu=0.3, cap_radius=None, indenter="point", punch_r
     """
     if not np.isfinite(tau):
         raise ValueError("the NT analysis needs a finite tau; the membrane limit is "
-                         "femshell.axisym.delta_c_membrane")
+                         "femshell.reference.axisym.delta_c_membrane")
     far = cap_radius is None
     outer = outer_radius if far else float(cap_radius)
     setting = Indentation(tau, nu, outer, indenter, punch_radius, far, refine, None)

@@ -1,18 +1,18 @@
 """From a converged state to what a user looks at: P1 point fields and wrinkle counts.
 
 Post-processing reads states; it never drives a run.  The fields are the L2 projections onto P1 of
-the membrane stress and of the Hessian of ``W`` (:meth:`femshell.model.ShellModel.nodal_membrane_stress`,
-:meth:`~femshell.model.ShellModel.nodal_hessian`), combined into fiber stresses and principal
-values by :mod:`femshell.stress`.
+the membrane stress and of the Hessian of ``W`` (:meth:`femshell.fem.model.ShellModel.nodal_membrane_stress`,
+:meth:`~femshell.fem.model.ShellModel.nodal_hessian`), combined into fiber stresses and principal
+values by :mod:`femshell.fem.stress`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .stress import (fiber_stress, minimum_principal_direction, minimum_principal_stress,
+from femshell.fem.stress import (fiber_stress, minimum_principal_direction, minimum_principal_stress,
                      polar_components)
-from .wrinkles import WrinkleCount, count_wrinkles, nearest_node_sampler
+from femshell.post.wrinkle_count import WrinkleCount, count_wrinkles, nearest_node_sampler
 
 __all__ = ["point_fields", "mps_sampler", "wrinkle_radii", "wrinkles_of_state", "base_state"]
 
@@ -101,14 +101,14 @@ def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[st
 
     These are the functions the paper's FT analysis writes its stiffnesses with
     (``K_curv = (1 - W0'')^2``, eqn:Kcurv; ``K_tens = sigma_rr0 (W1'/W1)^2``, eqn:Ktens), so
-    that :func:`femshell.theory.local_wave_number` of them is eqn:localMlaw evaluated on
+    that :func:`femshell.reference.theory.local_wave_number` of them is eqn:localMlaw evaluated on
     femshell's own state -- the finite-``delta`` prediction the paper draws dashed in
     FIG:normalization, against which a counted ``m(rho)`` can be read at depths where the
     large-``delta`` constants of eqn:radialM are not yet reached.
 
     Parameters
     ----------
-    model : femshell.model.ShellModel
+    model : femshell.fem.model.ShellModel
     x : ndarray, shape (n_dofs,)
     radii : array_like, shape (n_rings,)
         Equally spaced ring radii, units of ``l_p`` (>= 3 rings), inside the mesh.
@@ -170,7 +170,7 @@ def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str 
     radii = wrinkle_radii(delta, cap, n_rings)
     if n_theta is None:  # two samples per sector: >= 16 per wavelength of m_max
         n_theta = int(max(1024, 2 ** np.ceil(np.log2(2 * _max_sectors(model.mesh)))))
-    from .mesh import sectors_at
+    from femshell.fem.mesh import sectors_at
 
     # at most a quarter of the sector count -- of the coarser side where a sector doubling lies
     # within 10 % inside the ring: the doubling's transition elements imprint a modulation of

@@ -48,7 +48,7 @@ from skfem import (Basis, BilinearForm, ElementTriArgyris, ElementTriMorley, Ele
 from skfem.element import Element
 from skfem.helpers import dd, ddot, grad, prod, sym_grad, trace
 
-from .linalg import factorize
+from femshell.solve.linalg import factorize
 
 __all__ = [
     "Constraints",
@@ -348,9 +348,9 @@ def _deflection_element(element):
         if key == "morley":
             return ElementTriMorley(), "morley"
         if key == "argyris":
-            # the affine-transformed Argyris of femshell.argyris: the same basis and dof numbering
+            # the affine-transformed Argyris of femshell.fem.argyris: the same basis and dof numbering
             # as skfem's ElementTriArgyris (tested to round-off), 15-40x faster to build
-            from .argyris import ElementTriArgyrisAffine
+            from femshell.fem.argyris import ElementTriArgyrisAffine
 
             return ElementTriArgyrisAffine(), "argyris"
         raise ValueError(f"element={element!r} is not known; use 'morley', 'argyris' or an "
@@ -449,16 +449,16 @@ class ShellModel:
         self.membrane_uu = membrane_tangent_uu.assemble(self.inplane_basis, nu=self.nu).tocsr()
         self._p1_mass = None
         if assembly not in ("fast", "forms"):
-            raise ValueError(f"assembly={assembly!r} is not 'fast' (femshell.assembly) or "
+            raise ValueError(f"assembly={assembly!r} is not 'fast' (femshell.fem.assembly) or "
                              "'forms' (scikit-fem forms)")
         self.assembly = assembly
         self._assembler = None
 
     @property
     def assembler(self):
-        """The :class:`femshell.assembly.MembraneAssembler` of this mesh (built on first use)."""
+        """The :class:`femshell.fem.assembly.MembraneAssembler` of this mesh (built on first use)."""
         if self._assembler is None:
-            from .assembly import MembraneAssembler
+            from femshell.fem.assembly import MembraneAssembler
 
             self._assembler = MembraneAssembler(self)
         return self._assembler
@@ -688,7 +688,7 @@ class EquilibriumProblem:
     r"""The shell's equilibrium on the admissible set, in the free unknowns ``y``.
 
     ``energy(y) = Π(x_D + Z y)``, ``gradient(y) = Zᵀ R``, ``hessian(y) = Zᵀ K Z``; the interface
-    :func:`femshell.newton.newton` expects.
+    :func:`femshell.solve.newton.newton` expects.
 
     Parameters
     ----------
@@ -719,7 +719,7 @@ class EquilibriumProblem:
 
     def energy_scale(self, y):
         """``|bending| + |stretching| + |pressure work|`` at ``y``: the size of what the energy
-        sums, the scale of its round-off (:func:`femshell.newton.newton`)."""
+        sums, the scale of its round-off (:func:`femshell.solve.newton.newton`)."""
         return float(sum(abs(e) for e in self.model.energy_parts(self.state(y), self.load_factor)))
 
     def gradient(self, y):

@@ -16,12 +16,12 @@ height is scaled so that the surface inside the view is :data:`AUTO_HEIGHT` time
 diameter high (the factor used is printed in the picture's corner); pass ``warp`` for one fixed
 scale across steps.  The default view radius is
 ``1.5 x 1.19013 delta^(1/2)``, 1.5 times the outer edge of the wrinkled zone for ``delta >> 1``
-(:func:`femshell.theory.wrinkled_zone`), or the whole cap if that is smaller.
+(:func:`femshell.reference.theory.wrinkled_zone`), or the whole cap if that is smaller.
 
 Rendering
 ---------
 pyvista (VTK) renders off screen; matplotlib (Agg) then composes the picture with its title and
-colour bar, so that the typography matches :mod:`femshell.figures`.  VTK >= 9.4 wheels pick an
+colour bar, so that the typography matches :mod:`femshell.io.figures`.  VTK >= 9.4 wheels pick an
 X, EGL or OSMesa window at run time; without a display this module asks for EGL directly
 (``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow``, unless already set).  Where no OpenGL
 context can be made, :func:`check_rendering` raises a :class:`RuntimeError` that says how to fix
@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .export import read_pvd
-from .theory import ZONE_OUTER
+from femshell.io.export import read_pvd
+from femshell.reference.theory import ZONE_OUTER
 
 __all__ = [
     "AUTO_HEIGHT",

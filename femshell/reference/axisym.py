@@ -1,7 +1,7 @@
 r"""Axisymmetric Föppl–von Kármán shallow shell: pressurize, then indent at the pole.
 
 The 1D counterpart of the 2D model, used on its own (stress profiles, the membrane limit) and as
-the base state of the near-threshold analysis (:mod:`femshell.near_threshold`).
+the base state of the near-threshold analysis (:mod:`femshell.reference.near_threshold`).
 
 Everything is dimensionless (paper units): radius ``rho`` in ``l_p``, deflection
 ``W = R w / l_p^2``, radial displacement ``U = R^2 u_r / l_p^3``, stresses in units of ``p R``,

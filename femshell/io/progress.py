@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .rundir import read_pending, read_summary
+from femshell.io.rundir import read_pending, read_summary
 
 #: columns of the last steps' table, in this order, where the run has them
 STEP_TABLE = (("step", "step", "d"), ("delta", "delta", ".6g"), ("newton", "newton_iterations", "d"),
@@ -39,7 +39,7 @@ def _truthy(value) -> bool:
 
 
 def pending_attempt(record: dict) -> str:
-    """One line on the work since the last converged step (:func:`femshell.path.indent`'s
+    """One line on the work since the last converged step (:func:`femshell.solve.path.indent`'s
     ``on_pending`` record)."""
     failed = int(record.get("failed_attempts", 0))
     after = f", after {failed} failed attempt(s), {record.get('failed_wall_s', 0.0):.0f} s" \
@@ -81,7 +81,7 @@ def run_progress(run_dir, last: int = 5) -> dict:
 
     Raises
     ------
-    femshell.rundir.RunDirError
+    femshell.io.rundir.RunDirError
         ``run_dir`` is not a run folder, or its summary is damaged.
     """
     run_dir = Path(run_dir)
@@ -114,7 +114,7 @@ def run_progress(run_dir, last: int = 5) -> dict:
     parameters = summary.get("parameters", {})
     wrinkles = {}
     if (run_dir / "wrinkles.csv").is_file():
-        from .figures import _wrinkled_rows, read_wrinkles
+        from femshell.io.figures import _wrinkled_rows, read_wrinkles
 
         for delta, columns in read_wrinkles(run_dir / "wrinkles.csv").items():
             rho, m, _ = _wrinkled_rows(columns)

@@ -1,0 +1,2 @@
+"""Finite elements of the FvK shallow shell: the polar mesh, the model and its assembly, the
+Argyris element, stresses."""

@@ -1,0 +1,2 @@
+"""Solvers: sparse factorizations (PARDISO / SuperLU), damped Newton, the loading path
+(pressurize, indent) and stability (inertia, lowest eigenpairs)."""

@@ -1,0 +1,559 @@
+"""Following the indentation path past the threshold: slides, kicks, the follower."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from femshell.fem.model import EquilibriumProblem
+from femshell.solve.newton import ENERGY_ROUND_OFF, RTOL_STAGNATION, NewtonFailure, newton
+from femshell.solve.stability import lowest_eigenpairs, nearest_eigenpair
+from femshell.wrinkling.diagnostics import wave_number
+from femshell.wrinkling.onset import (ASYMMETRY_TOL, NEUTRAL_EIGENVALUE, _indenter_constraints, _stability, axisymmetric_newton,
+                                      locate_onset)
+from femshell.wrinkling.switch import imperfection, wrinkle_amplitude
+
+log = logging.getLogger(__name__)
+
+#: Damped-Newton iterations one slide off a perturbed saddle may take in all
+#: (:func:`slide`): it goes on past ``[solver] max_iter`` in chunks of that many while each
+#: chunk still lowers the energy.  Measured at tau = 944 (1.30M dofs), delta = 3.3725: the
+#: slide from the m = 39 saddle ran its first 100 iterations at a residual of 5e-6 - 2e-4 while
+#: the energy kept falling (1.2e-6 below the saddle by iteration 91, 6e-8 per iteration and
+#: speeding up: the pattern reorganizing), and was abandoned there before this rule; with it
+#: the slide went on (energy 2.8e-7 and 1.8e-6 lower over the second halves of the first two
+#: chunks) and stopped at iteration 224, residual 4.7e-9, on a minimum 2.3e-5 below the saddle.
+SLIDE_MAX_ITERATIONS = 300
+
+
+
+
+
+def slide(problem, y0, max_iter=100, max_total=None, done=0, start_energy=None, on_chunk=None,
+          **newton_options):
+    r"""Damped Newton from a perturbed saddle ``y0`` down to the nearby equilibrium, in chunks
+    of ``max_iter`` iterations, up to ``max_total`` (default :data:`SLIDE_MAX_ITERATIONS`).
+
+    A chunk that ends without convergence is continued from its last state when it still made
+    progress: over its second half the energy fell by more than its round-off
+    (``1e3 ε |E|`` per iteration) or the scaled residual halved.  A pattern that reorganizes
+    (wrinkles nucleating or gliding in) crawls along soft modes for hundreds of iterations at a
+    nearly constant residual while its energy steadily falls; the chunks let it, and stop it
+    once it only crawls at round-off.
+
+    Parameters
+    ----------
+    problem : femshell.fem.model.EquilibriumProblem
+    y0 : ndarray, shape (m,)
+        The perturbed saddle (free unknowns).
+    max_iter : int, default 100
+        Iterations per chunk (``[solver] max_iter``).
+    max_total : int, optional
+    done, start_energy : optional
+        A slide resumed from a checkpoint: the iterations already made and the energy it started
+        from (the checkpoint's ``on_chunk`` arguments); the same iterations follow as without
+        the interruption.
+    on_chunk : callable, optional
+        Called as ``on_chunk(y, done, start_energy)`` before a chunk is continued (a checkpoint).
+    **newton_options
+        For :func:`femshell.solve.newton.newton` (``rtol``, ...).
+
+    Returns
+    -------
+    femshell.solve.newton.NewtonResult
+        ``iterations`` and ``history`` over all chunks.
+
+    Raises
+    ------
+    NewtonFailure
+        A chunk failed otherwise (line search), stopped progressing, or ``max_total`` was
+        reached; with the last state and the whole history (since ``done``), and ``descended``:
+        ``max_total`` was reached with the energy below ``start_energy``.
+    """
+    max_total = SLIDE_MAX_ITERATIONS if max_total is None else int(max_total)
+    max_iter = max(1, min(int(max_iter), max_total))
+    y, done, history = np.asarray(y0, dtype=float), int(done), []
+    while True:
+        chunk = min(max_iter, max_total - done)
+        try:
+            result = newton(problem, y, max_iter=chunk, **newton_options)
+        except NewtonFailure as err:
+            h = err.history
+            done += len(h) - 1
+            history += h if not history else h[1:]
+            if start_energy is None:
+                start_energy = h[0]["energy"]
+            half = h[(len(h) - 1) // 2:]
+            drop = half[0]["energy"] - half[-1]["energy"]
+            if len(h) - 1 < chunk:       # failed otherwise (line search): not a cut chunk
+                raise NewtonFailure(str(err), err.state, history) from err
+            round_off = ENERGY_ROUND_OFF * max(1.0, abs(half[-1]["energy"]))
+            progress = (drop > round_off * (len(half) - 1)
+                        or half[-1]["residual"] <= 0.5 * half[0]["residual"])
+            if done >= max_total or not progress:
+                why = "" if progress else ", no progress in the last chunk"
+                failure = NewtonFailure(f"{err}; {done} iterations in all{why}", err.state,
+                                        history)
+                failure.descended = done >= max_total and h[-1]["energy"] < start_energy
+                raise failure from err
+            log.info("follow: slide not converged after %d iterations (residual %.2e) but the "
+                     "energy still falls (%.2e over the last %d): going on", done,
+                     h[-1]["residual"], drop, len(half) - 1)
+            y = err.state
+            if on_chunk is not None:
+                on_chunk(y, done, start_energy)
+            continue
+        if done:
+            result.history = history + result.history[1:]
+            result.iterations += done
+        return result
+
+
+def _kick_seed(seed, delta, kick):
+    """A reproducible seed per (scene seed, depth, kick): the same on a resumed run."""
+    state = np.random.SeedSequence([int(seed), int(round(delta * 1e6)), int(kick)])
+    return int(state.generate_state(1)[0])
+
+
+class BranchFollower:
+    r"""Follow the indentation path past the wrinkling threshold (``follower`` of
+    :func:`femshell.solve.path.indent`).
+
+    The strategy (measured on the default cap, see the module notes):
+
+    1. **On the axisymmetric branch** each step is solved by plain Newton
+       (:func:`axisymmetric_newton`, damped Newton only as a fallback), which stays on the branch
+       to round-off even past ``δ_c``; damped Newton's Levenberg--Marquardt shift would instead
+       slide off a saddle slowly, over tens of iterations.
+    2. **Stability at every step**: the inertia of the reduced tangent (and its lowest
+       eigenvalue with ``eigen=True``) and the :func:`axisymmetry_defect` of the state.
+    3. **Onset**: at the first unstable step (a negative eigenvalue, or Newton left the branch)
+       the onset is located by bisection (:func:`locate_onset`, ``locate=True``) between the last
+       stable step and this one; ``on_onset(onset)`` is called with the :class:`Onset`.
+    4. **Saddles**: whenever a converged step has a negative eigenvalue, a fresh imperfection
+       (:func:`imperfection`: the lowest eigenmode(s), or seeded noise; ``max |δW| =
+       amplitude · δ``) is added and damped Newton slides down to the nearby equilibrium
+       (:func:`slide`: past ``max_iter`` while the energy still falls), up to ``max_kicks``
+       times; a state still unstable after that is kept and reported (``minimum = False``).
+       So the first kick switches to the wrinkled branch, and later ones let the pattern change
+       its wave number when the current one loses stability.
+    5. **Steps through a reorganization**: past the switch, a step's retry from the same state
+       (after the capped first attempt failed) is a :func:`slide` too (see :meth:`solve`).
+
+    Parameters
+    ----------
+    model, constraints
+        The shell and its clamped-edge constraints (without the indenter).
+    pressurized_state : ndarray, shape (n_dofs,)
+        Equilibrium at ``δ = 0``.
+    kind, punch_radius
+        Indenter (:func:`femshell.solve.path.indenter_dofs`).
+    imperfection : {"mode", "random"}, default "mode"
+    amplitude : float, default 1e-2
+        ``max |δW|`` of a perturbation relative to ``δ``.
+    seed : int, default 0
+        Seeds every perturbation (through :func:`_kick_seed`: reproducible per depth).
+    locate : bool, default True
+        Bisect for the onset.
+    tol : float, default 1e-3
+        Relative width of the onset bracket.
+    max_kicks : int, default 3
+    eigen : bool, default False
+        Lowest eigenvalue (and its wave number) at every step, besides the inertia.
+    k : int, default 4
+        Eigenpairs per eigen-solve.
+    radii : array_like, optional
+        Rings for wave numbers.
+    axisymmetric : bool, default True
+        Whether the path is still on the axisymmetric branch (False when resuming past a
+        switch).
+    stable, previous_stable : tuple ``(delta, x)``, optional
+        The last two stable axisymmetric steps (default: the pressurized state).
+    onset : dict, optional
+        An onset already located (resume): no new bisection.
+    on_onset : callable, optional
+    newton_options : dict, optional
+        For the bisection and the perturbed solves (``rtol``, ``max_iter``).
+
+    Attributes
+    ----------
+    onset : dict or None
+        :meth:`Onset.summary` plus ``steps`` (the bisection points' records).
+    """
+
+    def __init__(self, model, constraints, pressurized_state, kind="point", punch_radius=None,
+                 imperfection="mode", amplitude=1e-2, seed=0, locate=True, tol=1e-3,
+                 max_kicks=3, eigen=False, k=4, radii=None, axisymmetric=True, stable=None,
+                 previous_stable=None, onset=None, on_onset=None, newton_options=None):
+        if imperfection not in ("mode", "random"):
+            raise ValueError(f"imperfection={imperfection!r} is not 'mode' or 'random'")
+        self.model, self.constraints = model, constraints
+        self.x_p = np.asarray(pressurized_state, dtype=float)
+        self.kind, self.punch_radius = kind, punch_radius
+        self.imperfection, self.amplitude, self.seed = imperfection, float(amplitude), int(seed)
+        self.locate, self.tol, self.max_kicks = bool(locate), float(tol), int(max_kicks)
+        self.eigen, self.k, self.radii = bool(eigen), int(k), radii
+        self.axisymmetric = bool(axisymmetric)
+        self.stable = stable if stable is not None else (0.0, self.x_p)
+        self.previous_stable = previous_stable
+        self.onset, self.on_onset = onset, on_onset
+        self.newton_options = dict(newton_options or {})
+        self._plain_failures = 0
+        self._normal_form = None      # set by the switch at the onset, for the next predictor
+        self._tangent = {}            # the last check's factorization (see _neutral)
+        self.carried = None           # a retry slide's last state, for the halved retry
+
+    # -- the step's predictor and solve ------------------------------------------------------
+
+    def predict(self, delta_new, delta, x, cons=None):
+        r"""Predictor of the path's next step to ``delta_new`` from the state ``x`` at ``delta``
+        (None: the path's own, the secant).
+
+        - First step after the switch at the onset: near a supercritical pitchfork the wrinkle
+          amplitude grows as ``(δ - δ_c)^½``:
+
+          ``x(δ) ≈ x_axi(δ) + ((δ - δ_c) / (δ_s - δ_c))^½ (x_s - x_axi(δ_s))``,
+
+          ``x_s`` the wrinkled state at the switch depth ``δ_s``, ``x_axi`` the axisymmetric
+          branch (linear through the switch's axisymmetric state and the last stable step).
+          The tangent predictor extrapolates that square root linearly -- from ``δ_s - δ_c =
+          2.4e-4`` (default scene) a step of 0.068 overshoots the amplitude about 8x (143x
+          where the root gives 17x).
+        - Otherwise: the tangent predictor (:func:`femshell.solve.path.tangent_predictor`) with the
+          factorization of the stability check just made at ``x`` -- one solve -- and, on the
+          wrinkled branch, without the pattern's rotation mode.  The secant through the last
+          two states lags where the pattern reorganizes: measured on the default scene's
+          steps 4 -> 4.51 -> 5, 10 and 16 damped Newton iterations (LM shifts up to 1e-2) from
+          the secant, 7 and 7 from the tangent; on the axisymmetric branch 1 -> 2: 5 plain
+          Newton iterations from the secant, 4 from the tangent (0.5 -> 1: 4 and 4).
+        """
+        kept, self._tangent = self._tangent, {}
+        carried, self.carried = self.carried, None
+        if carried is not None:
+            log.info("follow: the halved retry to delta %.6g starts where the failed retry's "
+                     "slide ended", delta_new)
+            return carried
+        form = self._normal_form
+        if form is not None and delta != form["delta_s"]:   # the path has moved on
+            form = self._normal_form = None
+        if form is not None and delta_new > form["delta_c"]:
+            ratio = np.sqrt((delta_new - form["delta_c"]) / (form["delta_s"] - form["delta_c"]))
+            x_axi = form["x_axi"] + form["slope"] * (delta_new - form["delta_s"])
+            log.info("follow: normal-form predictor at delta %.6g (wrinkle amplitude x %.3g)",
+                     delta_new, ratio)
+            return x_axi + ratio * (x - form["x_axi"])
+        if cons is None or kept.get("x") is not x:
+            return None
+        from femshell.solve.path import tangent_predictor
+
+        return tangent_predictor(self.model, cons, x,
+                                 tangent=(kept["tangent"], kept["K"], kept["factor"]),
+                                 neutral=not self.axisymmetric)
+
+    def solve(self, cons, guess, retry=False, resume=None, on_chunk=None, **newton_options):
+        """``(x, iterations, residual, energy, settled)`` of the step (``settled``:
+        :meth:`femshell.solve.newton.NewtonResult.settled` at ``rtol_stagnation``): plain Newton while
+        on the axisymmetric branch (damped Newton if it fails), damped Newton past the switch.
+
+        Past the switch, a ``retry`` (from the same state, after the first attempt failed within
+        :data:`femshell.solve.path.STEP_MAX_ITERATIONS`; :func:`femshell.solve.path.indent` says so) is a
+        :func:`slide`: it goes on past ``max_iter`` while the energy still falls. Measured on
+        paper-tau188-d33 past ``δ = 23.2``: both retries (to 23.268 and 23.257) ran out of their
+        100 iterations with the energy still falling (2.9e-3 and 6.6e-3 over the second half, faster
+        at the end, the residual at 1e-2: the pattern reorganizing through a tangent that turned
+        indefinite on the way), so the path halved the step again and again and crawled (0.38 ->
+        0.008): a shorter step does not remove the secondary bifurcation. With the slide the retry
+        to 23.257 took 247 iterations to a minimum (residual 4.2e-12) and the next steps 1-3 each;
+        the one at 28.12 still had not converged after 300 (the step is then halved).
+
+        A retry slide that used up all :data:`SLIDE_MAX_ITERATIONS` and left the energy below
+        its start's is not thrown away: its last state is the :meth:`predict`-ion of the halved
+        retry, which slides on from there (the pattern's reorganization goes on at the shallower
+        depth; without it the 300 iterations at 28.12 were lost); it is kept in :attr:`carried`
+        until then.
+
+        A retry slide's checkpoints: ``on_chunk(x, done, start_energy)`` after each of its chunks
+        (:func:`slide`); ``resume = {"done", "start_energy"}`` continues one from such a state
+        ``guess``."""
+        problem = EquilibriumProblem(self.model, cons)
+        if self.axisymmetric:
+            try:
+                x, iterations, residual = axisymmetric_newton(
+                    self.model, cons, guess, rtol=newton_options.get("rtol", 1e-9), max_iter=10)
+            except NewtonFailure as err:
+                self._plain_failures += 1
+                if self._plain_failures <= 2:   # a shorter step first: damped Newton near a
+                    # saddle slides off the branch over tens of iterations
+                    raise NewtonFailure(f"plain Newton on the axisymmetric branch: {err}",
+                                        err.state, err.history) from err
+                log.info("follow: plain Newton failed again (%s); damped Newton", err)
+            else:
+                self._plain_failures = 0
+                return x, iterations, residual, problem.energy(cons.restrict(x)), iterations
+        if retry:
+            chunk = None if on_chunk is None else (
+                lambda y, done, e0: on_chunk(cons.expand(y), done, e0))
+            try:
+                result = slide(problem, cons.restrict(guess), on_chunk=chunk,
+                               **dict(resume or {}), **newton_options)
+            except NewtonFailure as err:
+                if getattr(err, "descended", False):
+                    self.carried = cons.expand(err.state)
+                raise
+        else:
+            result = newton(problem, cons.restrict(guess), **newton_options)
+        settled = result.settled(newton_options.get("rtol_stagnation", RTOL_STAGNATION))
+        return (cons.expand(result.state), result.iterations, result.residual, result.energy,
+                settled)
+
+    # -- after each converged step -----------------------------------------------------------
+
+    def _check(self, cons, x):
+        # the check's factorization is kept for the neutral-mode test and the next predictor
+        self._tangent = {}
+        rec, _, _ = _stability(self.model, cons, x, self.k, self.radii, self.eigen,
+                               keep=self._tangent)
+        # once left, the path is off the branch even when the asymmetry measure cannot see it
+        # (modes with m = 0 mod the mesh's rotation order, e.g. m = 32 on the default mesh)
+        on_branch = self.axisymmetric and rec["asymmetry"] <= ASYMMETRY_TOL
+        rec["branch"] = "axisymmetric" if on_branch else "left axisymmetric"
+        self._tangent["x"] = x
+        return rec
+
+    def after_step(self, cons, delta, x, resume=None, on_chunk=None):
+        """Stability of the step's equilibrium ``x`` at depth ``delta``; the onset at the first
+        unstable step; perturbations off a saddle.  Returns ``(x_kept, columns)``.
+
+        Off the axisymmetric branch a kick's slide off a saddle may run for an hour (measured:
+        224 iterations, 66 min at 1.3M dofs, paper-tau944-d5 at 3.37): ``on_chunk(record)``
+        is called at each of its checkpoints (:func:`slide`) with ``record`` = the slide's
+        ``state``, the saddle it started from, ``kept_state`` (None: ``x`` itself), the
+        ``kicks`` so far, the slide's ``done`` and ``start_energy``, the escape's ``energy``,
+        ``saddle_energy``, ``extra`` iterations and the kick's ``imperfection`` ({kind,
+        wave_number}); ``resume`` = such a record goes on from there: the same kicks and
+        iterations follow as without the interruption."""
+        if resume is not None:
+            return self._escape(cons, delta, x, None, resume=resume, on_chunk=on_chunk)
+        if self.axisymmetric:
+            on_chunk = None     # (the onset's bisection and switch are not checkpointed)
+        rec = self._check(cons, x)
+        unstable = rec["negative_eigenvalues"] > 0 or rec["branch"] != "axisymmetric"
+        if self.axisymmetric and not unstable:
+            self.previous_stable, self.stable = self.stable, (delta, x)
+            return x, dict(rec, kicks=0, minimum=True, perturbed=False)
+        if self.axisymmetric:
+            self.axisymmetric = False
+            self._tangent = {}       # the bisection and the switch factorize on their own
+            if self.locate and self.onset is None:
+                onset = self._locate(delta, x)
+                if onset is not None and rec["branch"] == "axisymmetric":
+                    switched = self._switch_at_onset(delta, onset)
+                    if switched is not None:
+                        return switched
+        return self._escape(cons, delta, x, rec, on_chunk=on_chunk)
+
+    def _slide_options(self):
+        """Newton options for sliding down from a perturbed saddle (soft modes: >= 100
+        iterations per chunk of :func:`slide`)."""
+        options = dict(self.newton_options)
+        options["max_iter"] = max(options.get("max_iter", 50), 100)
+        return options
+
+    def _switch_at_onset(self, delta, onset):
+        """Leave the branch just past ``δ_c``: perturb the axisymmetric state at the bracket's
+        unstable end (one ``cos / sin`` pair unstable, the wrinkled branch near) and return the
+        wrinkled equilibrium there, with ``switched_delta`` in the columns -- the path continues
+        from that shallower depth in short steps (measured: carrying the near-threshold wrinkles
+        0.5 deeper in one solve took 46 damped Newton iterations, the LM shift stuck at 1e-2
+        while the wrinkles grew).  None if that fails (the step's saddle is then perturbed)."""
+        d_s = onset.mode_delta
+        if d_s != onset.bracket[1] or onset.negative == 0:
+            return None
+        cons_s = _indenter_constraints(self.model, self.constraints, self.x_p, self.kind,
+                                       self.punch_radius)(d_s)
+        problem = EquilibriumProblem(self.model, cons_s)
+        e_axi = problem.energy(cons_s.restrict(onset.state))
+        options = self._slide_options()
+        amplitudes = [self.amplitude * d_s, 3.0 * self.amplitude * d_s]
+        if self.imperfection == "mode":
+            a_w = wrinkle_amplitude(self.model, cons_s, onset.state, onset.mode, problem)
+            if a_w is not None and a_w < amplitudes[0]:
+                amplitudes.insert(0, a_w)
+        # so close to the onset the wrinkled branch is very soft, and from a small perturbation
+        # damped Newton may stall at round-off (measured: line search failed at residual 1e-7,
+        # tau = 60 cap); a larger one starts further down the slope
+        for amplitude in amplitudes:
+            dx, imp = imperfection(self.model, cons_s, onset.state, self.imperfection,
+                                   amplitude, seed=_kick_seed(self.seed, d_s, 0),
+                                   mode=onset.mode if self.imperfection == "mode" else None,
+                                   radii=self.radii)
+            try:
+                result = newton(problem, cons_s.restrict(onset.state + dx), **options)
+                break
+            except NewtonFailure as err:
+                log.warning("follow: switching to the wrinkled branch at delta %g with amplitude "
+                            "%.3g failed (%s)", d_s, imp["amplitude"], err)
+        else:
+            log.warning("follow: perturbing the step's saddle at delta %g instead", delta)
+            return None
+        x_w = cons_s.expand(result.state)
+        rec = self._check(cons_s, x_w)
+        log.info("follow: left the branch at delta %.6g (%s, m = %d; newton %d): energy drop "
+                 "%.3e, negative %d, asymmetry %.1e", d_s, imp["kind"], imp["wave_number"],
+                 result.iterations, e_axi - result.energy, rec["negative_eigenvalues"],
+                 rec["asymmetry"])
+        x_kept, out = self._escape(cons_s, d_s, x_w, rec)
+        if x_kept is x_w and onset.delta_c < d_s and self.stable[0] < d_s:
+            self._normal_form = dict(delta_c=onset.delta_c, delta_s=d_s, x_axi=onset.state,
+                                     slope=(onset.state - self.stable[1])
+                                     / (d_s - self.stable[0]))
+        out["energy_drop"] = float(e_axi - out["energy"])
+        out["extra_iterations"] += result.iterations
+        out.update(perturbed=True, imperfection=imp["kind"],
+                   imperfection_wave_number=int(imp["wave_number"]), switched_delta=float(d_s))
+        out.setdefault("wave_number", wave_number(self.model, x_kept, self.radii))
+        return x_kept, out
+
+    def _locate(self, delta, x):
+        try:
+            onset = locate_onset(self.model, self.constraints, self.x_p, self.stable, (delta, x),
+                                 previous=self.previous_stable, kind=self.kind,
+                                 punch_radius=self.punch_radius, tol=self.tol, k=self.k,
+                                 radii=self.radii,
+                                 newton_options=dict(rtol=self.newton_options.get("rtol",
+                                                                                  1e-9)))
+        except NewtonFailure as err:   # a bracket point did not converge: report, go on
+            log.warning("follow: onset bisection stopped (%s); the bracket is the steps' "
+                        "(%g, %g)", err, self.stable[0], delta)
+            self.onset = dict(delta_c=0.5 * (self.stable[0] + delta), m_c=-1,
+                              bracket=[self.stable[0], delta], located=False, error=str(err))
+            return None
+        self.onset = dict(onset.summary(), located=True,
+                          steps=[{k: v for k, v in r.items()} for r in onset.steps])
+        if self.on_onset is not None:
+            self.on_onset(onset)
+        return onset
+
+    def _escape(self, cons, delta, x, rec, resume=None, on_chunk=None):
+        """Perturb a saddle and slide down, up to ``max_kicks`` times (``resume``, ``on_chunk``:
+        see :meth:`after_step`)."""
+        problem = EquilibriumProblem(self.model, cons)
+        options = self._slide_options()
+        if resume is None:
+            e0 = e = problem.energy(cons.restrict(x))
+            kicks, extra, x_kept, last = 0, 0, x, None
+            neutral = self._neutral(cons, x, rec)
+        else:                        # in a kick's slide: its saddle was not neutral
+            e0, e = float(resume["saddle_energy"]), float(resume["energy"])
+            kicks, extra = int(resume["kicks"]) - 1, int(resume["extra"])
+            x_kept = x if resume.get("kept_state") is None else resume["kept_state"]
+            last, neutral = dict(resume["imperfection"]), False
+            rec = self._check(cons, x_kept)
+            log.info("resume: delta %g, kick %d's slide from its checkpoint after %d "
+                     "iterations", delta, kicks + 1, int(resume["done"]))
+        while rec["negative_eigenvalues"] > 0 and not neutral and kicks < self.max_kicks:
+            kicks += 1
+            self._tangent = {}       # the saddle's factorization: not needed past here
+            if resume is None:
+                dx, last = imperfection(self.model, cons, x_kept, self.imperfection,
+                                        self.amplitude * max(delta, 1e-3),
+                                        seed=_kick_seed(self.seed, delta, kicks),
+                                        radii=self.radii)
+                y0, at = cons.restrict(x_kept + dx), {}
+            else:
+                y0 = cons.restrict(resume["state"])
+                at = dict(done=int(resume["done"]), start_energy=float(resume["start_energy"]))
+                resume = None
+            chunk = None
+            if on_chunk is not None:
+                def chunk(y, done, start_energy, kicks=kicks, x_kept=x_kept, e=e, extra=extra,
+                          last=last):
+                    on_chunk(dict(state=cons.expand(y), kept_state=None if x_kept is x
+                                  else x_kept, kicks=kicks, done=done,
+                                  start_energy=start_energy, energy=e, saddle_energy=e0,
+                                  extra=extra, imperfection=dict(
+                                      kind=last["kind"], wave_number=int(last["wave_number"]))))
+            try:
+                result = slide(problem, y0, on_chunk=chunk, **at, **options)
+            except NewtonFailure as err:
+                log.warning("follow: damped Newton from the perturbed saddle at delta %g did "
+                            "not converge (%s); keeping the saddle", delta, err)
+                extra += at.get("done", 0) + len(err.history) - 1
+                break
+            extra += result.iterations
+            x_new = cons.expand(result.state)
+            if result.energy > e + 1e-12 * max(1.0, abs(e)):
+                log.warning("follow: the perturbed solve at delta %g ended higher in energy "
+                            "(%.12g > %.12g); keeping the saddle", delta, result.energy, e)
+                break
+            x_kept, e = x_new, result.energy
+            rec = self._check(cons, x_kept)
+            neutral = self._neutral(cons, x_kept, rec)
+            log.info("follow: delta %g kick %d (%s, m = %d): newton %d, energy drop %.3e, "
+                     "negative %d, asymmetry %.1e", delta, kicks, last["kind"],
+                     last["wave_number"], result.iterations, e0 - e,
+                     rec["negative_eigenvalues"], rec["asymmetry"])
+        out = dict(rec, kicks=kicks, minimum=rec["negative_eigenvalues"] == 0 or neutral,
+                   neutral=neutral, extra_iterations=extra, energy=float(e))
+        if kicks:
+            out["energy_drop"] = float(e0 - e)
+        if rec["negative_eigenvalues"] > 0 and not neutral:
+            log.warning("follow: the equilibrium at delta %g is a saddle (%d negative "
+                        "eigenvalues) after %d perturbations", delta,
+                        rec["negative_eigenvalues"], kicks)
+        if last is not None:
+            out["imperfection"] = last["kind"]
+            out["imperfection_wave_number"] = int(last["wave_number"])
+        out["perturbed"] = x_kept is not x
+        if x_kept is not x:
+            out["wave_number"] = wave_number(self.model, x_kept, self.radii)
+        return x_kept, out
+
+    def _neutral(self, cons, x, rec):
+        """Whether the single negative eigenvalue of the wrinkled equilibrium ``x`` is neutral
+        (``|λ₁| <= NEUTRAL_EIGENVALUE``: the pattern's rotation, no saddle to escape); writes
+        ``lowest_eigenvalue`` and ``lowest_wave_number`` into ``rec``.  Only for a wrinkled
+        state with exactly one negative eigenvalue (a kick from it took 6-7 Newton iterations
+        for an energy drop at round-off).
+
+        Inverse iteration with the stability check's own factorization
+        (:func:`femshell.solve.stability.nearest_eigenpair`) gives the eigenvalue nearest zero,
+        ``ρ``, within a bound ``β``.  Neutral when ``ρ + β < 0`` -- some negative eigenvalue
+        lies in ``[ρ - β, ρ + β]``, so it is *the* negative one -- and ``ρ - β >=
+        -NEUTRAL_EIGENVALUE``.  (A saddle beside a neutral rotation whose eigenvalue rounds
+        positive is thereby not mistaken for neutral.)  Measured on the default scene: ``β`` ~
+        3e-16 against ``|ρ|`` ~ 1e-13 after 2 solves, instead of a shift-invert Lanczos (one
+        more factorization and ~13 solves, ~5 s at 1 thread).  Where ``β`` stays too large, or
+        the backend gives no factorization, the Lanczos of :func:`lowest_eigenpairs` decides
+        as before (``|λ₁| <= NEUTRAL_EIGENVALUE``).
+        """
+        if rec["negative_eigenvalues"] != 1 or rec["asymmetry"] <= ASYMMETRY_TOL:
+            return False
+        rho, bound, vector = np.nan, np.inf, None
+        tangent = self._tangent
+        if tangent.get("factor") is not None and tangent.get("x") is x:
+            rho, vector, bound = nearest_eigenpair(tangent["K"], tangent["factor"])
+        if bound < abs(rho):          # certified sign
+            m = wave_number(self.model, cons.Z @ vector, self.radii)
+            neutral = rho + bound < 0 and rho - bound >= -NEUTRAL_EIGENVALUE
+            detail = f"bound {bound:.1e}"
+        else:
+            K = tangent["K"] if tangent.get("x") is x else self.model.reduce_tangent(
+                self.model.tangent(x), cons)
+            try:
+                vals, vecs = lowest_eigenpairs(K, k=2)   # (a shift nearer 0 than -1e-6 trips
+                # PARDISO's pivot perturbation, 1e-8: the shifted near-zero pivot ~ |shift|)
+            except (np.linalg.LinAlgError, ArithmeticError, RuntimeError) as err:
+                log.warning("follow: no eigenvalue for the neutral-mode check (%s); kicking",
+                            err)
+                return False
+            rho, m = float(vals[0]), wave_number(self.model, cons.Z @ vecs[:, 0], self.radii)
+            neutral = abs(rho) <= NEUTRAL_EIGENVALUE
+            detail = f"next {vals[1]:.2e}"
+        rec.update(lowest_eigenvalue=float(rho), lowest_wave_number=int(m))
+        if neutral:
+            log.info("follow: the single negative eigenvalue %.2e (m = %d; %s) is the "
+                     "wrinkle pattern's rotation against the mesh, neutral: no kick",
+                     rho, m, detail)
+        return neutral

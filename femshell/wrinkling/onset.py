@@ -1,0 +1,520 @@
+"""Stability along the axisymmetric path and the onset of wrinkling (bisection, m_c)."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from femshell.fem.model import EquilibriumProblem
+from femshell.solve.linalg import factorize
+from femshell.solve.newton import NewtonFailure, newton
+from femshell.solve.path import indent, indenter_dofs
+from femshell.solve.stability import lowest_eigenpairs
+from femshell.wrinkling.diagnostics import axisymmetry_defect, wave_number
+
+log = logging.getLogger(__name__)
+
+#: Columns :class:`OnsetMonitor` adds to each step record (for ``steps.csv``).
+STABILITY_COLUMNS = ("negative_eigenvalues", "lowest_eigenvalue", "lowest_wave_number",
+                     "asymmetry", "branch", "stability_wall_s")
+
+
+
+
+
+def _indenter_constraints(model, constraints, x_p, kind, punch_radius):
+    """``delta -> Constraints`` of the indented cap (as :func:`femshell.solve.path.indent` builds)."""
+    dofs, s = indenter_dofs(model, kind, punch_radius)
+    base, shift = np.asarray(x_p)[dofs], s[dofs]
+    return lambda delta: constraints.with_prescribed(dofs, base - delta * shift)
+
+
+def _stability(model, cons, x, k, radii, eigen=True, keep=None):
+    """Stability record of the equilibrium ``x`` under ``cons``, and ``(vals, modes)``.
+
+    ``keep``: a dict that receives the tangent ``"tangent"``, its reduction ``"K"`` and the
+    reduction's ``"factor"`` (the one that gave the inertia; None where the factorization found
+    the tangent singular), for a later :func:`femshell.solve.stability.nearest_eigenpair` or
+    :func:`femshell.solve.path.tangent_predictor`."""
+    t0 = time.perf_counter()
+    tangent = model.tangent(x)
+    K = model.reduce_tangent(tangent, cons)
+    try:
+        factor = factorize(K)
+        negative = None if factor.inertia is None else int(factor.inertia[1])
+        singular = False
+    except np.linalg.LinAlgError:        # a zero eigenvalue: at (or on) a bifurcation
+        factor, negative, singular = None, None, True
+    if keep is not None:
+        # also when singular (factor None): a wrinkled state's tangent can be singular to
+        # round-off (the pattern's rotation; paper-tau944-d5 at delta = 2.5, m = 54, lowest
+        # eigenvalue 3e-14), and the next predictor still wants it
+        keep.update(tangent=tangent, K=K, factor=factor)
+    del factor                           # (else its PARDISO slot stays taken)
+    vals, modes, m = np.array([np.nan]), None, -1
+    if eigen or negative is None:
+        vals, vecs = lowest_eigenpairs(K, k=k)   # shifted by -1e-6: K - σD is regular
+        modes = cons.Z @ vecs
+        m = wave_number(model, modes[:, 0], radii)
+    asymmetry = axisymmetry_defect(model, x)
+    if negative is None:                 # no inertia: signs of the eigenvalues.  A zero one, of
+        # a singular tangent, counts as unstable on the axisymmetric branch (a bifurcation
+        # point) but not on a wrinkled state, where rotating the pattern is a neutral mode
+        scale = np.abs(vals).max()
+        wrinkled = asymmetry > ASYMMETRY_TOL
+        threshold = (-1e-10 if wrinkled else 1e-10) * scale if singular else 0.0
+        negative = int(np.sum(vals < threshold))
+    rec = dict(negative_eigenvalues=int(negative), lowest_eigenvalue=float(vals[0]),
+               lowest_wave_number=int(m), asymmetry=asymmetry,
+               stability_wall_s=time.perf_counter() - t0)
+    return rec, vals, modes
+
+
+def axisymmetric_newton(model, constraints, x0, rtol=1e-9, max_iter=20):
+    r"""Plain (undamped, unshifted) Newton from an axisymmetric predictor to the nearby
+    equilibrium, stable or not.
+
+    Unlike :func:`femshell.solve.newton.newton`, whose Levenberg--Marquardt shift amplifies the
+    round-off wrinkle components at a saddle by up to ``1/μ`` per iteration, plain Newton solves
+    with the indefinite tangent itself, so a good predictor converges quadratically to the
+    axisymmetric saddle.  Use it from predictors O(step²) close (interpolation between
+    converged states).
+
+    Parameters
+    ----------
+    model, constraints
+        Shell and constraints (with the indenter) of the depth solved for.
+    x0 : ndarray, shape (n_dofs,)
+        Predictor (global).
+    rtol : float, default 1e-9
+        On the scaled residual ``‖R_y‖ / ‖Zᵀ load‖``, as :func:`femshell.solve.newton.newton`.
+    max_iter : int, default 20
+
+    Returns
+    -------
+    x : ndarray, shape (n_dofs,)
+    iterations : int
+    residual : float
+
+    Raises
+    ------
+    femshell.solve.newton.NewtonFailure
+        If the residual grows or ``max_iter`` is reached (the predictor was too far).
+    """
+    from femshell.solve.linalg import factorize
+
+    problem = EquilibriumProblem(model, constraints)
+    y = constraints.restrict(x0)
+    g = problem.gradient(y)
+    res = np.linalg.norm(g) / problem.residual_scale
+    history = [dict(iteration=0, residual=res)]
+    for it in range(1, max_iter + 1):
+        if res <= rtol:
+            return constraints.expand(y), it - 1, res
+        y = y - factorize(problem.hessian(y)).solve(g)
+        g = problem.gradient(y)
+        new = np.linalg.norm(g) / problem.residual_scale
+        history.append(dict(iteration=it, residual=new))
+        if new > 10 * res and new > rtol:
+            raise NewtonFailure(f"axisymmetric_newton: residual grew from {res:.2e} to {new:.2e} "
+                                f"at iteration {it}; the predictor is too far (smaller bracket)",
+                                y, history)
+        res = new
+    if res <= rtol:
+        return constraints.expand(y), max_iter, res
+    raise NewtonFailure(f"axisymmetric_newton: no convergence in {max_iter} iterations (scaled "
+                        f"residual {res:.2e} > rtol {rtol:g})", y, history)
+
+
+class _Bracketed(Exception):
+    """Raised from :class:`OnsetMonitor` to stop :func:`~femshell.solve.path.indent` at the first
+    unstable step."""
+
+
+#: A state whose :func:`axisymmetry_defect` exceeds this has left the axisymmetric branch
+#: (measured: ~1e-15 on the branch, ~1e-2 on a wrinkled state).
+ASYMMETRY_TOL = 1e-8
+
+#: A wrinkled equilibrium whose tangent has a single negative eigenvalue this small in magnitude
+#: (``K φ = λ D φ``, ``D = diag |K|``, dimensionless) is not a saddle: the mode is the wrinkle
+#: pattern's rotation against the mesh, neutral up to the mesh's discrete symmetry (measured on
+#: the default scene at δ = 2.863: λ₁ = -3.2e-14 with the state's own m = 20, next 6.0e-7;
+#: a perturbation along it came back to the same energy, to 0.0, after 7 Newton iterations).
+#: Real instabilities near the onset are ~1e-7 and come in cos / sin pairs.
+NEUTRAL_EIGENVALUE = 1e-10
+
+
+class OnsetMonitor:
+    r"""``on_step`` callback for :func:`femshell.solve.path.indent`: stability at every converged step.
+
+    Adds the :data:`STABILITY_COLUMNS` to each step record (in place, so the records the path
+    returns and passes on carry them), keeps the last two stable axisymmetric steps and the
+    first unstable one, and, with ``stop=True``, stops the path there.
+
+    A step is *unstable* when the reduced tangent has a negative eigenvalue, or when Newton has
+    left the axisymmetric branch (``asymmetry > asymmetry_tol``): the continuation's damped
+    Newton does so by itself once the axisymmetric state is a saddle and a step needs many
+    iterations (measured at tau = 60: the round-off wrinkle components grow by ~1/mu per
+    Levenberg--Marquardt iteration), and it then lands on a stable wrinkled state.
+
+    Parameters
+    ----------
+    model, constraints
+        The shell and its clamped-edge constraints (without the indenter).
+    pressurized_state : ndarray, shape (n_dofs,)
+        Equilibrium at ``δ = 0`` (the indenter's reference).
+    kind, punch_radius
+        Indenter, as in :func:`femshell.solve.path.indenter_dofs`.  Default point.
+    k : int, default 4
+        Lowest eigenpairs computed per step (``eigen=True``).
+    eigen : bool, default True
+        Compute the lowest eigenpairs (cost: a shift-invert Lanczos, roughly the price of one
+        to two more factorizations) as well as the inertia at each step.
+    check_from : float, default 0
+        Skip steps with ``δ < check_from`` (their records get no stability columns).
+    radii : array_like, optional
+        Rings for the wave number (:func:`azimuthal_power`).
+    stop : bool, default True
+        Stop the path at the first unstable step.
+    asymmetry_tol : float, default :data:`ASYMMETRY_TOL`
+    on_step : callable, optional
+        Called after the stability check as ``on_step(record, x)`` (e.g. the runner's writer).
+
+    Attributes
+    ----------
+    records : list of dict
+        Every record seen (with the stability columns where checked).
+    stable, previous_stable : tuple ``(delta, x)`` or None
+        Last (and last but one) stable axisymmetric step before the first unstable one.
+    unstable : tuple ``(delta, x)`` or None
+        First unstable step.
+    """
+
+    def __init__(self, model, constraints, pressurized_state, kind="point", punch_radius=None,
+                 k=4, eigen=True, check_from=0.0, radii=None, stop=True,
+                 asymmetry_tol=ASYMMETRY_TOL, on_step=None):
+        self.model = model
+        self.constraints_at = _indenter_constraints(model, constraints, pressurized_state, kind,
+                                                    punch_radius)
+        self.k, self.eigen, self.check_from = int(k), bool(eigen), float(check_from)
+        self.radii, self.stop, self.on_step = radii, bool(stop), on_step
+        self.asymmetry_tol = float(asymmetry_tol)
+        self.records = []
+        self.previous_stable = None
+        self.stable = (0.0, np.asarray(pressurized_state, dtype=float))
+        self.unstable = None
+
+    def __call__(self, record, x):
+        delta = float(record["delta"])
+        if delta >= self.check_from:
+            rec, vals, modes = _stability(self.model, self.constraints_at(delta), x, self.k,
+                                          self.radii, self.eigen)
+            rec["branch"] = ("axisymmetric" if rec["asymmetry"] <= self.asymmetry_tol
+                             else "left axisymmetric")
+            record.update(rec)
+            log.info("stability: delta %.6g  negative %d  lowest %.3e (m = %d)  asymmetry "
+                     "%.1e  %.1f s", delta, rec["negative_eigenvalues"], rec["lowest_eigenvalue"],
+                     rec["lowest_wave_number"], rec["asymmetry"], rec["stability_wall_s"])
+            if self.unstable is None:
+                if rec["negative_eigenvalues"] == 0 and rec["branch"] == "axisymmetric":
+                    self.previous_stable, self.stable = self.stable, (delta, x)
+                else:
+                    self.unstable = (delta, x)
+        elif self.unstable is None:
+            self.previous_stable, self.stable = self.stable, (delta, x)
+        self.records.append(record)
+        if self.on_step is not None:
+            self.on_step(record, x)
+        if self.stop and self.unstable is not None and self.unstable[0] == delta:
+            raise _Bracketed
+
+
+
+
+@dataclass
+class Onset:
+    r"""Onset of wrinkling located on the 2D axisymmetric path.
+
+    Attributes
+    ----------
+    delta_c : float
+        Critical depth, the midpoint of ``bracket`` (units of ``l_p²/R``).
+    m_c : int
+        Dominant azimuthal wave number of ``mode``.
+    lowest_eigenvalue : float
+        Lowest eigenvalue of the reduced tangent (Jacobi metric) at ``mode_delta``: negative at
+        the unstable end, ~0⁺ at the stable end.
+    bracket : tuple of float
+        ``(δ_stable, δ_unstable)``: the last depth with a stable axisymmetric equilibrium and the
+        first without one (a negative eigenvalue, or Newton left the branch);
+        ``bracket[1] - bracket[0] <= tol * bracket[1]``, narrower where needed to isolate the
+        first unstable ``cos / sin`` pair (``pair_tol`` of :func:`locate_onset`).
+    mode : ndarray, shape (n_dofs,)
+        Lowest eigenvector of the axisymmetric state at ``mode_delta`` as a global vector
+        (constrained dofs zero): at ``bracket[1]`` if the axisymmetric state there was
+        obtained, else at ``bracket[0]`` (where, just below ``δ_c``, the critical mode is the
+        softest).
+    mode_delta : float
+    state : ndarray, shape (n_dofs,)
+        Axisymmetric equilibrium at ``mode_delta``.
+    negative : int
+        Negative-eigenvalue count at ``mode_delta`` (2 for a ``cos / sin`` pair, 0 at the
+        stable end).
+    eigenvalues : ndarray, shape (k,)
+        Lowest eigenvalues at ``mode_delta``; ``wave_numbers`` those of their modes.
+    wave_numbers : ndarray of int, shape (k,)
+    m_departure : int
+        Where Newton left the axisymmetric branch inside the final bracket's unstable side: the
+        wave number of the departure ``W - W_predictor`` (-1 if it never left).
+    steps : list of dict
+        Stability records: the path steps (``stage = "indent"``) and the bisection points
+        (``stage = "bisect"``), each with ``delta`` and the :data:`STABILITY_COLUMNS`, plus
+        ``branch`` and ``newton_iterations``.
+    wall_s : float
+        Wall time of the search (path walk, if any, and bisection).
+    """
+
+    delta_c: float
+    m_c: int
+    lowest_eigenvalue: float
+    bracket: tuple
+    mode: np.ndarray = field(repr=False)
+    mode_delta: float = float("nan")
+    state: np.ndarray = field(repr=False, default=None)
+    negative: int = 0
+    eigenvalues: np.ndarray = field(repr=False, default=None)
+    wave_numbers: np.ndarray = field(repr=False, default=None)
+    m_departure: int = -1
+    steps: list = field(repr=False, default_factory=list)
+    wall_s: float = 0.0
+
+    def summary(self) -> dict:
+        """JSON-ready scalars: ``delta_c, m_c, lowest_eigenvalue, bracket, mode_delta,
+        negative, eigenvalues, wave_numbers, m_departure, wall_s``."""
+        return dict(delta_c=self.delta_c, m_c=self.m_c, lowest_eigenvalue=self.lowest_eigenvalue,
+                    bracket=list(self.bracket), mode_delta=self.mode_delta,
+                    negative=self.negative, eigenvalues=[float(v) for v in self.eigenvalues],
+                    wave_numbers=[int(m) for m in self.wave_numbers],
+                    m_departure=self.m_departure, wall_s=self.wall_s)
+
+
+class OnsetNotFound(RuntimeError):
+    """No instability up to the deepest depth walked; carries the stability ``steps``."""
+
+    def __init__(self, message, steps):
+        super().__init__(message)
+        self.steps = steps
+
+
+def locate_onset(model, constraints, pressurized_state, stable, unstable, previous=None,
+                 kind="point", punch_radius=None, tol=1e-4, k=4, radii=None,
+                 asymmetry_tol=ASYMMETRY_TOL, pair_tol=1e-7, newton_options=None):
+    r"""Bisect the depth between a stable axisymmetric equilibrium and an unstable state.
+
+    Parameters
+    ----------
+    model, constraints, pressurized_state, kind, punch_radius
+        As in :func:`find_onset`.
+    stable : tuple ``(delta, x)``
+        A stable axisymmetric equilibrium (``x`` shape (n_dofs,)).
+    unstable : tuple ``(delta, x)``
+        A deeper unstable one -- axisymmetric with a negative eigenvalue, or a state Newton
+        reached after leaving the branch (then only its depth is used).
+    previous : tuple ``(delta, x)``, optional
+        An axisymmetric equilibrium shallower than ``stable``: with it the predictor is the
+        secant through the two, when ``unstable`` is not axisymmetric.
+    tol : float, default 1e-4
+        Stop when ``bracket[1] - bracket[0] <= tol * bracket[1]``.
+    k : int, default 4
+        Eigenpairs computed at the end.
+    radii : array_like, optional
+        Rings for the wave number.
+    asymmetry_tol : float, default :data:`ASYMMETRY_TOL`
+    pair_tol : float, default 1e-7
+        Past ``tol``, the bisection goes on while the unstable end has more than one
+        ``cos / sin`` pair of negative eigenvalues (more than 2), down to a relative bracket
+        ``pair_tol``: the neutral curve ``δ_c(m)`` is so flat (1D: ``δ_c(17, 18, 19)`` within
+        7e-4 relative) that several ``m`` cross within ``tol``, and the first to cross is the
+        critical one.  ``pair_tol >= tol`` switches this off.
+    newton_options : dict, optional
+        For :func:`femshell.solve.newton.newton` (default ``rtol=1e-9``).
+
+    Returns
+    -------
+    Onset
+        ``steps`` holds the bisection points (``stage = "bisect"``).
+
+    Notes
+    -----
+    Each trial depth is solved from an axisymmetric predictor (interpolation between the
+    bracketing axisymmetric states, or the secant), so Newton takes a few iterations; a trial
+    is unstable if its tangent has a negative eigenvalue or Newton left the branch anyway.
+    The eigenpairs are computed once, at the end.
+    """
+    t0 = time.perf_counter()
+    (lo, x_lo), (hi, x_hi) = stable, unstable
+    if not lo < hi:
+        raise ValueError(f"stable depth {lo!r} must be below unstable depth {hi!r}")
+    if not tol > 0:
+        raise ValueError(f"tol={tol!r} must be positive (relative bracket width, e.g. 1e-4)")
+    at = _indenter_constraints(model, constraints, pressurized_state, kind, punch_radius)
+    options = dict(rtol=1e-9)
+    options.update(newton_options or {})
+    axi_hi = (hi, x_hi) if axisymmetry_defect(model, x_hi) <= asymmetry_tol else None
+    if previous is not None and not previous[0] < lo:
+        previous = None
+    departure = None
+
+    def predictor(d):
+        if axi_hi is not None and previous is not None:
+            # quadratic through three axisymmetric equilibria (the branch is smooth): O(w³)
+            # from a bracket of width w where the chord is O(w²) -- measured on the default
+            # scene: 12 Newton iterations over the 11 bisection points instead of 17 (the last
+            # three none: the predictor met rtol), the same bracket and m_c
+            (p, x_p), h, x_h = previous, axi_hi[0], axi_hi[1]
+            return (x_p * ((d - lo) * (d - h) / ((p - lo) * (p - h)))
+                    + x_lo * ((d - p) * (d - h) / ((lo - p) * (lo - h)))
+                    + x_h * ((d - p) * (d - lo) / ((h - p) * (h - lo))))
+        if axi_hi is not None:
+            return x_lo + (axi_hi[1] - x_lo) * (d - lo) / (axi_hi[0] - lo)
+        if previous is not None:
+            return x_lo + (x_lo - previous[1]) * (d - lo) / (lo - previous[0])
+        return x_lo
+
+    steps = []
+    negative_hi = None                     # count at the unstable end, if axisymmetric
+
+    def bracketing():
+        if hi - lo > tol * hi:
+            return True
+        return (negative_hi is None or negative_hi > 2) and hi - lo > pair_tol * hi
+
+    while bracketing():
+        mid = 0.5 * (lo + hi)
+        cons = at(mid)
+        guess = predictor(mid)
+        result = None
+        try:
+            x, iterations, residual = axisymmetric_newton(model, cons, guess,
+                                                          rtol=options["rtol"])
+        except NewtonFailure:
+            log.info("onset bisection: plain Newton failed at delta %.8g; damped Newton", mid)
+            try:
+                result = newton(EquilibriumProblem(model, cons), cons.restrict(guess), **options)
+            except NewtonFailure as err:
+                # sliding off a saddle toward a wrinkled state can be slow (soft modes); that
+                # it slid off is the answer, if it did
+                x, iterations = cons.expand(err.state), len(err.history) - 1
+                if axisymmetry_defect(model, x) <= asymmetry_tol:
+                    raise
+                residual = float(err.history[-1]["residual"])
+            else:
+                x, iterations, residual = (cons.expand(result.state), result.iterations,
+                                           result.residual)
+        rec, _, _ = _stability(model, cons, x, k, radii, eigen=False)
+        left = rec["asymmetry"] > asymmetry_tol
+        rec = dict(stage="bisect", delta=mid,
+                   newton_iterations=iterations, residual=residual,
+                   branch="left axisymmetric" if left else "axisymmetric", **rec)
+        steps.append(rec)
+        log.info("onset bisection: delta %.8g  negative %d  newton %d  asymmetry %.1e",
+                 mid, rec["negative_eigenvalues"], rec["newton_iterations"], rec["asymmetry"])
+        if rec["negative_eigenvalues"] == 0 and not left:
+            previous, (lo, x_lo) = (lo, x_lo), (mid, x)
+        else:
+            hi = mid
+            if left:
+                departure, negative_hi = (mid, x - guess), None
+            else:
+                axi_hi, negative_hi = (mid, x), rec["negative_eigenvalues"]
+    if axi_hi is not None and axi_hi[0] == hi:
+        mode_delta, x_mode = axi_hi
+    else:
+        mode_delta, x_mode = lo, x_lo
+    rec, vals, modes = _stability(model, at(mode_delta), x_mode, k, radii, eigen=True)
+    waves = np.array([wave_number(model, modes[:, j], radii) for j in range(modes.shape[1])])
+    onset = Onset(delta_c=0.5 * (lo + hi), m_c=int(waves[0]), lowest_eigenvalue=float(vals[0]),
+                  bracket=(lo, hi), mode=modes[:, 0], mode_delta=mode_delta, state=x_mode,
+                  negative=rec["negative_eigenvalues"], eigenvalues=vals, wave_numbers=waves,
+                  m_departure=-1 if departure is None else wave_number(model, departure[1],
+                                                                        radii),
+                  steps=steps, wall_s=time.perf_counter() - t0)
+    log.info("onset: delta_c = %.6g in [%.8g, %.8g], m_c = %d (mode at delta %.8g, lowest "
+             "eigenvalue %.3e, %d negative), departure m = %d", onset.delta_c, lo, hi,
+             onset.m_c, mode_delta, onset.lowest_eigenvalue, onset.negative, onset.m_departure)
+    return onset
+
+
+def find_onset(model, constraints, pressurized_state, delta_max, kind="point", punch_radius=None,
+               tol=1e-4, k=4, eigen=True, check_from=0.0, radii=None, on_step=None,
+               asymmetry_tol=ASYMMETRY_TOL, pair_tol=1e-7, newton_options=None,
+               **indent_options):
+    r"""Walk the axisymmetric path, check stability at every step, and bisect for ``δ_c``.
+
+    Parameters
+    ----------
+    model : femshell.fem.model.ShellModel
+    constraints : femshell.fem.model.Constraints
+        Clamped-edge constraints (the indenter is added per depth).
+    pressurized_state : ndarray, shape (n_dofs,)
+        Equilibrium at full pressure, ``δ = 0`` (:func:`femshell.solve.path.pressurize`).
+    delta_max : float
+        Deepest depth walked (e.g. 1.1 x the 1D NT ``δ_c``).
+    kind, punch_radius
+        Indenter (default point).
+    tol : float, default 1e-4
+        Relative width of the final bracket (see ``pair_tol`` in :func:`locate_onset`).
+    pair_tol : float, default 1e-7
+        Bisect on, past ``tol``, until a single ``cos / sin`` pair is unstable.
+    k, eigen, check_from, radii, asymmetry_tol
+        Stability checks along the path (:class:`OnsetMonitor`).
+    on_step : callable, optional
+        ``on_step(record, x)`` after each path step's stability check (records carry the
+        :data:`STABILITY_COLUMNS` and ``branch``).
+    newton_options : dict, optional
+        For Newton in the path and the bisection (e.g. ``rtol``).
+    **indent_options
+        For :func:`femshell.solve.path.indent` (``initial_step``, ``max_step``, ``start``, ...).
+
+    Returns
+    -------
+    Onset
+        ``steps``: the path steps' records, then the bisection points'.
+
+    Raises
+    ------
+    OnsetNotFound
+        If every step up to ``delta_max`` is stable and axisymmetric.
+    femshell.solve.path.PathFailure
+        If the path itself stops.
+    """
+    t0 = time.perf_counter()
+    newton_options = dict(newton_options or {})
+    monitor = OnsetMonitor(model, constraints, pressurized_state, kind, punch_radius, k=k,
+                           eigen=eigen, check_from=check_from, radii=radii, stop=True,
+                           asymmetry_tol=asymmetry_tol, on_step=on_step)
+    try:
+        indent(model, constraints, pressurized_state, [delta_max], kind=kind,
+               punch_radius=punch_radius, on_step=monitor, **indent_options, **newton_options)
+    except _Bracketed:
+        pass
+    path_steps = [dict(r) for r in monitor.records]
+    if monitor.unstable is None:
+        last = path_steps[-1] if path_steps else {}
+        raise OnsetNotFound(
+            f"no instability up to delta_max = {delta_max:g} (lowest eigenvalue there "
+            f"{last.get('lowest_eigenvalue', float('nan')):.3e}, m = "
+            f"{last.get('lowest_wave_number', -1)}); raise delta_max, or refine the mesh "
+            "radially: a coarse one smears the hoop compression and is too stable", path_steps)
+    onset = locate_onset(model, constraints, pressurized_state, monitor.stable, monitor.unstable,
+                         previous=monitor.previous_stable, kind=kind, punch_radius=punch_radius,
+                         tol=tol, k=k, radii=radii, asymmetry_tol=asymmetry_tol,
+                         pair_tol=pair_tol, newton_options=newton_options)
+    onset.steps = path_steps + onset.steps
+    onset.wall_s = time.perf_counter() - t0
+    return onset
+
+
