@@ -11,6 +11,7 @@ PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "femshell"
 #: layer of each module group; a module may import only from groups of a lower or equal layer
 LAYERS = {
     "femshell.reference": 0, "femshell.solve.linalg": 0, "femshell.options": 0,
+    "femshell.atomic": 0,
     "femshell.fem": 1, "femshell.post": 2, "femshell.solve": 3, "femshell.wrinkling": 4,
     "femshell.io": 5, "femshell.run": 6, "femshell.cli": 7, "femshell": 8,
 }

@@ -41,7 +41,6 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,6 +48,8 @@ import meshio
 import numpy as np
 import skfem
 from skfem.io.meshio import from_meshio, to_meshio
+
+from femshell.atomic import atomic_path
 
 __all__ = [
     "PolarMeshRecipe",
@@ -649,17 +650,11 @@ def write_mesh(mesh, path) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=path.suffix) as tmp:
         data = to_meshio(mesh)
         if data.points.shape[1] == 2:  # VTU stores 3D points; from_meshio drops z again
             data.points = np.column_stack([data.points, np.zeros(data.points.shape[0])])
         meshio.write(tmp, data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

@@ -8,15 +8,13 @@ interrupted run leaves a readable series of every step written.
 
 from __future__ import annotations
 
-import os
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import meshio
 import numpy as np
 
-from femshell.io.rundir import write_atomic
+from femshell.atomic import atomic_path, write_atomic
 
 __all__ = ["VtkSeries", "read_pvd"]
 
@@ -74,14 +72,8 @@ class VtkSeries:
                                                                            atol=1e-12)]
         fname = f"{self.name}_{len(self.entries):05d}.vtu"
         mesh = meshio.Mesh(self.points, [("triangle", self.triangles)], point_data=data)
-        fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=f".{fname}.", suffix=".vtu")
-        os.close(fd)
-        try:
+        with atomic_path(self.folder / fname, suffix=".vtu") as tmp:
             meshio.write(tmp, mesh, file_format="vtu")
-            os.replace(tmp, self.folder / fname)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
         self.entries.append((float(time), fname))
         self._write_index()
         return self.folder / fname

@@ -1,7 +1,8 @@
 """A run's output folder: the resolved scene, the step trace, the summary and the saved states.
 
-Every file is written atomically (a temporary file in the same folder, then :func:`os.replace`), so
-an interrupted run leaves each file either as it was or complete: never a half-written CSV row.
+Every file is written atomically (:func:`femshell.atomic.write_atomic`: a temporary file in the same
+folder, then :func:`os.replace`), so an interrupted run leaves each file either as it was or
+complete: never a half-written CSV row; each file gets the mode ``open(..., "w")`` would give.
 
 Layout (DESIGN.md, "the run contract")::
 
@@ -17,12 +18,11 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from femshell.atomic import write_atomic
 from femshell.io.scene import Scene, scene_to_toml
 
 __all__ = ["RunDirError", "RunDir", "write_atomic"]
@@ -30,23 +30,6 @@ __all__ = ["RunDirError", "RunDir", "write_atomic"]
 
 class RunDirError(RuntimeError):
     """An output folder that cannot be used as asked (the message says why and what to do)."""
-
-
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
-    path = Path(path)
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def read_summary(run_dir) -> dict:
