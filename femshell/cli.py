@@ -161,7 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--resume", action="store_true",
                      help="continue the run in --out from its last converged step")
     run.add_argument("--overwrite", action="store_true",
-                     help="replace the results already in --out")
+                     help="replace the results already in --out, or write into a folder "
+                          "that is not a run's (its files other than femshell's are left as "
+                          "they are)")
     run.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
                      help="log every Newton iteration (as femshell -v run)")
     run.set_defaults(func=_cmd_run)

@@ -95,7 +95,8 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
     Raises
     ------
     femshell.io.rundir.RunDirError
-        ``out`` holds another run and neither ``resume`` nor ``overwrite`` was asked.
+        ``out`` holds another run, or files but no run (no ``scene.toml``), and neither
+        ``resume`` nor ``overwrite`` was asked.
     femshell.solve.newton.NewtonFailure, femshell.solve.path.PathFailure
         A step did not converge (the summary says where; converged steps are on disk).
     KeyboardInterrupt

@@ -90,13 +90,16 @@ class RunDir:
     Parameters
     ----------
     path
-        The folder; created if missing.
+        The folder; created if missing.  A folder without ``scene.toml`` (not a run's) must be
+        empty (an empty ``states/`` aside): one holding other files is refused unless asked.
     scene
         The resolved scene of this run.
     resume
         Continue a run in ``path`` whose ``scene.toml`` matches ``scene``.
     overwrite
-        Replace the results of another run in ``path``.
+        Replace the results of another run in ``path``; in a folder that is not a run's, write
+        into it anyway: the files of :data:`RUN_FILES` are replaced as the run writes them, and
+        nothing else is touched (no file is deleted there, so no user file is lost unasked).
     """
 
     STEP_COLUMNS = ("step", "stage", "load", "delta", "force", "energy", "newton_iterations",
@@ -129,6 +132,8 @@ class RunDir:
                 self._clear()
         elif resume:
             raise RunDirError(f"nothing to resume in {str(self.path)!r}: it has no scene.toml")
+        elif not overwrite:
+            _refuse_foreign_folder(self.path)
         (self.path / "states").mkdir(parents=True, exist_ok=True)
         write_atomic(self.path / "scene.toml", self.scene_text)
 
@@ -236,6 +241,30 @@ def _fmt(value):
     if isinstance(value, np.integer):
         return int(value)
     return value
+
+
+#: what a run writes in its folder: ``--overwrite`` into a folder that is not a run's replaces
+#: these names and leaves every other file alone
+RUN_FILES = ("scene.toml", "steps.csv", "summary.json", "wrinkles.csv", "shell.pvd",
+             "shell_NNNNN.vtu", "states/", "figures/", "renders/")
+
+
+def _refuse_foreign_folder(path: Path, shown: int = 5) -> None:
+    """Raise :class:`RunDirError` if ``path`` is a folder without ``scene.toml`` that holds
+    anything but an empty ``states/`` (a run stopped before its scene.toml); the message names
+    the folder, up to ``shown`` of its entries, and the two ways out."""
+    if not path.is_dir():
+        return
+    found = sorted(p.name + "/" * p.is_dir() for p in path.iterdir()
+                   if not (p.name == "states" and p.is_dir() and not any(p.iterdir())))
+    if not found:
+        return
+    more = f" and {len(found) - shown} more" if len(found) > shown else ""
+    raise RunDirError(
+        f"output folder {str(path)!r} is not empty and is not a femshell run folder (it has no "
+        f"scene.toml); it holds {', '.join(found[:shown])}{more}. Choose another --out, or pass "
+        f"--overwrite to write into it anyway: femshell's own files ({', '.join(RUN_FILES)}) "
+        "are then replaced and every other file is left as it is")
 
 
 def _same_scene(a: str, b: str) -> bool:
