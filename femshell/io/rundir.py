@@ -1,7 +1,8 @@
 """A run's output folder: the resolved scene, the step trace, the summary and the saved states.
 
-Every file is written atomically (a temporary file in the same folder, then :func:`os.replace`), so
-an interrupted run leaves each file either as it was or complete: never a half-written CSV row.
+Every file is written atomically (:func:`femshell.atomic.write_atomic`: a temporary file in the same
+folder, then :func:`os.replace`), so an interrupted run leaves each file either as it was or
+complete: never a half-written CSV row; each file gets the mode ``open(..., "w")`` would give.
 
 Layout (DESIGN.md, "the run contract")::
 
@@ -17,12 +18,11 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from femshell.atomic import write_atomic
 from femshell.io.scene import Scene, scene_to_toml
 
 __all__ = ["RunDirError", "RunDir", "write_atomic"]
@@ -30,23 +30,6 @@ __all__ = ["RunDirError", "RunDir", "write_atomic"]
 
 class RunDirError(RuntimeError):
     """An output folder that cannot be used as asked (the message says why and what to do)."""
-
-
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
-    path = Path(path)
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def read_summary(run_dir) -> dict:
@@ -107,13 +90,16 @@ class RunDir:
     Parameters
     ----------
     path
-        The folder; created if missing.
+        The folder; created if missing.  A folder without ``scene.toml`` (not a run's) must be
+        empty (an empty ``states/`` aside): one holding other files is refused unless asked.
     scene
         The resolved scene of this run.
     resume
         Continue a run in ``path`` whose ``scene.toml`` matches ``scene``.
     overwrite
-        Replace the results of another run in ``path``.
+        Replace the results of another run in ``path``; in a folder that is not a run's, write
+        into it anyway: the files of :data:`RUN_FILES` are replaced as the run writes them, and
+        nothing else is touched (no file is deleted there, so no user file is lost unasked).
     """
 
     STEP_COLUMNS = ("step", "stage", "load", "delta", "force", "energy", "newton_iterations",
@@ -146,6 +132,8 @@ class RunDir:
                 self._clear()
         elif resume:
             raise RunDirError(f"nothing to resume in {str(self.path)!r}: it has no scene.toml")
+        elif not overwrite:
+            _refuse_foreign_folder(self.path)
         (self.path / "states").mkdir(parents=True, exist_ok=True)
         write_atomic(self.path / "scene.toml", self.scene_text)
 
@@ -253,6 +241,30 @@ def _fmt(value):
     if isinstance(value, np.integer):
         return int(value)
     return value
+
+
+#: what a run writes in its folder: ``--overwrite`` into a folder that is not a run's replaces
+#: these names and leaves every other file alone
+RUN_FILES = ("scene.toml", "steps.csv", "summary.json", "wrinkles.csv", "shell.pvd",
+             "shell_NNNNN.vtu", "states/", "figures/", "renders/")
+
+
+def _refuse_foreign_folder(path: Path, shown: int = 5) -> None:
+    """Raise :class:`RunDirError` if ``path`` is a folder without ``scene.toml`` that holds
+    anything but an empty ``states/`` (a run stopped before its scene.toml); the message names
+    the folder, up to ``shown`` of its entries, and the two ways out."""
+    if not path.is_dir():
+        return
+    found = sorted(p.name + "/" * p.is_dir() for p in path.iterdir()
+                   if not (p.name == "states" and p.is_dir() and not any(p.iterdir())))
+    if not found:
+        return
+    more = f" and {len(found) - shown} more" if len(found) > shown else ""
+    raise RunDirError(
+        f"output folder {str(path)!r} is not empty and is not a femshell run folder (it has no "
+        f"scene.toml); it holds {', '.join(found[:shown])}{more}. Choose another --out, or pass "
+        f"--overwrite to write into it anyway: femshell's own files ({', '.join(RUN_FILES)}) "
+        "are then replaced and every other file is left as it is")
 
 
 def _same_scene(a: str, b: str) -> bool:
