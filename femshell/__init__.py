@@ -11,6 +11,7 @@ Layout (each subpackage imports only those before it; none imports the command l
 - :mod:`femshell.reference` -- the 1D axisymmetric solver, its near-threshold analysis, the
   paper's closed-form predictions (imports nothing of femshell);
 - :mod:`femshell.solve.linalg` -- sparse factorizations (imports nothing of femshell);
+- :mod:`femshell.atomic` -- atomic file writes with the user's umask (imports nothing of femshell);
 - :mod:`femshell.fem` -- polar mesh, shell model, assembly, elements, stresses;
 - :mod:`femshell.post` -- fields of a state and wrinkle counting on rings;
 - :mod:`femshell.solve` -- damped Newton, the loading path, stability;
