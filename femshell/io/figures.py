@@ -414,7 +414,7 @@ def plot_wave_number_scaling(rows_by_delta, tau, xi=0.8, rho=None, ax=None):
 
     Points from the data, lines the far-from-threshold laws (TAB:m_FFT_scaling):
 
-    * outer edge of the wrinkled rings, ``m_edge = 2.26 tau^(1/2) delta^(1/2)`` (solid);
+    * outer edge of the wrinkled rings, ``m_edge = TABLE_EDGE tau^(1/2) delta^(1/2)`` (solid);
     * fixed universal position ``xi``: ``m = 1.743 tau^(1/2) delta^(1/2) xi^(3/2)`` (dashed);
     * fixed radius ``rho``: ``m = 1.73 tau^(1/2) delta^(-1/4) rho^(3/2)`` (dotted).
 
@@ -464,7 +464,7 @@ def plot_wave_number_scaling(rows_by_delta, tau, xi=0.8, rho=None, ax=None):
     green, red, blue = "#2ca02c", "#d62728", "#1f77b4"
     ax.plot(deltas, edge, "o", color=green, mfc="none", label=r"outer edge $\rho_O$")
     ax.plot(span, theory.edge_wave_number(tau, span), "-", color=green, lw=1,
-            label=r"$2.26\,\tau^{1/2}\delta^{1/2}$")
+            label=rf"${theory.TABLE_EDGE:g}\,\tau^{{1/2}}\delta^{{1/2}}$")
     ax.plot(deltas, at_xi, "s", color=blue, mfc="none", label=rf"fixed $\xi = {xi:g}$")
     ax.plot(span, theory.universal_wave_number(xi, tau, span), "--", color=blue, lw=1,
             label=rf"$1.743\,\tau^{{1/2}}\delta^{{1/2}}\xi^{{3/2}}$")

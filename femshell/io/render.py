@@ -14,8 +14,8 @@ with ``warp = 1`` multiplies the shell's slopes ``dw/dr`` by ``R / l_p`` (about 
 paper's shell at tau = 188), and a deep indentation then looks like a tower.  By default the
 height is scaled so that the surface inside the view is :data:`AUTO_HEIGHT` times the view's
 diameter high (the factor used is printed in the picture's corner); pass ``warp`` for one fixed
-scale across steps.  The default view radius is
-``1.5 x 1.19013 delta^(1/2)``, 1.5 times the outer edge of the wrinkled zone for ``delta >> 1``
+scale across steps.  The default view radius is ``1.5 x ZONE_OUTER delta^(1/2)``
+(``ZONE_OUTER`` = 1.19013), 1.5 times the outer edge of the wrinkled zone for ``delta >> 1``
 (:func:`femshell.reference.theory.wrinkled_zone`), or the whole cap if that is smaller.
 
 Rendering
@@ -128,7 +128,7 @@ def check_rendering() -> None:
 
 
 def default_radius(delta: float, cap_radius: float | None = None) -> float:
-    """View radius: 1.5 x the wrinkled zone's outer edge ``1.19013 delta^(1/2)``, at most the cap.
+    """View radius: 1.5 x the wrinkled zone's outer edge ``ZONE_OUTER delta^(1/2)``, at most the cap.
 
     Parameters
     ----------

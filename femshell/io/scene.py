@@ -28,6 +28,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from femshell.reference.theory import TABLE_EDGE, ZONE_OUTER
+
 __all__ = [
     "SceneError",
     "PhysicalShell",
@@ -504,7 +506,7 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
                          "indentation (set [indenter] kind and depths)")
     if outputs.wrinkles and depths:
         # far-from-threshold outer edge of the wrinkled zone, 1.19 delta^(1/2) (paper, sec. 5.2)
-        edge = 1.19013 * math.sqrt(max(depths))
+        edge = ZONE_OUTER * math.sqrt(max(depths))
         if edge >= 0.9 * shell.cap_radius:
             raise SceneError(
                 f"the cap (radius {shell.cap_radius:.4g} l_p) is too small for the wrinkled zone at "
@@ -517,16 +519,16 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
             raise SceneError(
                 f"[mesh] m_max = {mesh.m_max} is too coarse for the wrinkles this scene asks for: "
                 f"the far-from-threshold edge prediction at tau = {shell.tau:.4g}, delta = "
-                f"{max(depths)} is m_edge = 2.26 tau^(1/2) delta^(1/2) = {needed}; set m_max >= "
+                f"{max(depths)} is m_edge = {TABLE_EDGE:g} tau^(1/2) delta^(1/2) = {needed}; set m_max >= "
                 f"{needed} or m_max = \"auto\"")
     return Scene(name=top["name"], shell=shell, indenter=indenter, mesh=mesh, solver=solver,
                  outputs=outputs, wrinkling=wrinkling, source=source)
 
 
 def edge_wave_number_estimate(tau: float, delta: float) -> int:
-    """``ceil(m_edge)``, ``m_edge = 2.26 tau^(1/2) delta^(1/2)`` (paper, section 6): the largest
+    """``ceil(m_edge)``, ``m_edge = TABLE_EDGE tau^(1/2) delta^(1/2)`` (2.26, paper, section 6): the largest
     wave number expected far from threshold, at the outer edge of the wrinkled zone."""
-    return math.ceil(2.26 * math.sqrt(tau * delta))
+    return math.ceil(TABLE_EDGE * math.sqrt(tau * delta))
 
 
 def resolved_m_max(scene: Scene) -> int:

@@ -13,6 +13,7 @@ import numpy as np
 from femshell.fem.stress import (fiber_stress, minimum_principal_direction, minimum_principal_stress,
                      polar_components)
 from femshell.post.wrinkle_count import WrinkleCount, count_wrinkles, nearest_node_sampler
+from femshell.reference.theory import ZONE_OUTER
 
 __all__ = ["point_fields", "mps_sampler", "wrinkle_radii", "wrinkles_of_state", "base_state"]
 
@@ -158,8 +159,8 @@ def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[st
 
 def wrinkle_radii(delta: float, cap_radius: float, n_rings: int = 80) -> np.ndarray:
     r"""Ring radii for counting: from just outside the indenter to 1.5x the far-from-threshold outer
-    edge of the wrinkled zone ``1.19 δ^(1/2)`` (paper, section 5.2), at most 0.9 of the cap."""
-    outer = min(1.5 * 1.19013 * np.sqrt(max(delta, 1.0)), 0.9 * cap_radius)
+    edge of the wrinkled zone ``ZONE_OUTER δ^(1/2)`` (1.19) (paper, section 5.2), at most 0.9 of the cap."""
+    outer = min(1.5 * ZONE_OUTER * np.sqrt(max(delta, 1.0)), 0.9 * cap_radius)
     return np.linspace(0.05 * outer, outer, n_rings)
 
 
