@@ -50,6 +50,8 @@ import numpy as np
 import skfem
 from skfem.io.meshio import from_meshio, to_meshio
 
+from femshell.reference.theory import ZONE_OUTER
+
 __all__ = [
     "PolarMeshRecipe",
     "recipe_for",
@@ -74,28 +76,23 @@ MAX_SECTORS = 2**16
 #: Version of the construction; part of the cache key, so a change of algorithm rebuilds.
 MESH_FORMAT_VERSION = 1
 
-#: Near-threshold band: the 1D NT critical mode (femshell.reference.near_threshold) has ``|W1| > 0.1 max``
-#: on 0.39 < rho < 1.30 for tau = 60 ... 1888 (peak rho = 0.68 ... 0.81, half-width ~ 2
-#: tau^(-1/3)): the band ``rho <= 1.5`` gets the spacing ``min(ONSET_SPACING tau^(-1/2),
-#: ONSET_MODE_SPACING tau^(-1/3))``.  Two limits, both measured (Morley + P2, inertia of the 2D
-#: axisymmetric branch against the 1D NT onset; validation/onset_band.py):
+#: Near-threshold band: the 1D NT critical mode (femshell.reference.near_threshold) lives on
+#: ``rho < 1.3`` for tau = 60 ... 1888, so the band ``rho <= ONSET_BAND_RADIUS`` gets the spacing
+#: ``min(ONSET_SPACING tau^(-1/2), ONSET_MODE_SPACING tau^(-1/3))``.  Two limits, one per term:
 #:
-#: - membrane locking, ``h tau^(1/2)``: on the default cap (tau = 188, flat punch, 1D NT
-#:   delta_c = 2.7412, m_c = 18) with h = 0.087 = 1.2 tau^(-1/2) (the old default) no
-#:   instability through 1.01 delta_c -- the default run found it at 3.805, +39 % (the discrete
-#:   wrinkle cannot follow the curved shell without stretching); h = 0.04 = 0.55 tau^(-1/2):
-#:   onset in (0.98, 0.99) delta_c; h = 0.026 (the recipe): (0.99, 1.00) delta_c, and the
-#:   default scene's bisection 2.7258 (-0.56 %), m_c = 20;
-#: - Morley's (nonconforming, too soft) error, ``h`` against the mode's width: tau = 60 (cap 6,
-#:   point, 1D 3.6358, m_c = 10): h = 0.052 = 0.20 tau^(-1/3): onset in (0.98, 0.99) delta_c;
-#:   h = 0.038 (the recipe): (0.99, 1.00) delta_c, bisection 3.6091 (-0.73 %), m_c = 11.
+#: - membrane locking, ``h tau^(1/2)``: coarser, the discrete wrinkle cannot follow the curved
+#:   shell without stretching and the onset comes far too late;
+#: - Morley's (nonconforming, too soft) error, ``h`` against the mode's width ``~ tau^(-1/3)``.
+#:
+#: Both were measured against the 1D NT onset (validation/onset_band.py); the numbers are in
+#: docs/history/fem-and-post.md.
 ONSET_BAND_RADIUS = 1.5
 ONSET_SPACING = 0.4
 ONSET_MODE_SPACING = 0.15
 
-#: Outer edge of the far-from-threshold wrinkled zone, ``rho <= 1.19013 delta^(1/2)``
-#: (Taffetani & Vella 2017, section 5).
-WRINKLED_ZONE_EDGE = 1.19013
+#: Outer edge of the far-from-threshold wrinkled zone, ``rho <= ZONE_OUTER delta^(1/2)``
+#: (:data:`femshell.reference.theory.ZONE_OUTER`, Taffetani & Vella 2017, section 5).
+WRINKLED_ZONE_EDGE = ZONE_OUTER
 
 
 @dataclass(frozen=True)
@@ -259,14 +256,14 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
     radius : float
         Cap radius ``L / l_p`` (14.97 for the paper's cap at tau = 188).
     m_max : int
-        Largest wave number to resolve (e.g. ``1.2 * m_edge``, ``m_edge ≈ 2.26 tau^½ delta^½``).
+        Largest wave number to resolve (e.g. ``1.2 * m_edge``, ``m_edge ≈ TABLE_EDGE tau^½ delta^½``).
     delta_max : float
-        Deepest indentation of the run; sets ``fine_radius = 1.25 * 1.19013 * delta_max^½``
+        Deepest indentation of the run; sets ``fine_radius = 1.25 * ZONE_OUTER * delta_max^½``
         (the far-from-threshold outer edge of the wrinkled zone, plus 25 %), at most ``radius``.
     tau : float
         Bendability ``p R² / (E t B)^½``.  Sets ``h_fine = 0.5 tau^(-1/3)`` (at most 0.1;
-        0.087 at tau = 188; a heuristic that puts the default scene near 50k triangles: check
-        radial convergence with ``level``), the pole spacing ``h_pole = min(h_fine / 4,
+        0.087 at tau = 188; a heuristic for the size of the default scene: check radial
+        convergence with ``level``), the pole spacing ``h_pole = min(h_fine / 4,
         0.5 / tau)`` (the bending length is ``1 / tau`` in units of ``l_p``) and, with
         ``edge_layer``, the clamped-edge layer width ``2^½ / tau`` (0.0075 at tau = 188),
         spacing ``width / 4`` at the edge.  ``h_coarse = 0.5``.
@@ -283,25 +280,21 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         ``2**level``; a convergence study is one argument.
     edge_layer : bool, default False
         Refine toward the clamped edge.  Off by default: the layer's elements are extremely
-        flat (aspect ~ 177, min angle 0.3 deg) and measured on the pressurized default cap
-        (tau = 188) both elements then converge to a wrong limit -- Morley's W(0) error
-        -3.4e-5, -2.0e-4, -2.5e-4 over levels -2, -1, 0, Argyris' -2.8e-3, -6.1e-3 -- while
-        without the layer both converge (Morley 6.0e-3, 1.5e-3, 2.2e-4; Argyris 3.9e-3,
-        1.6e-3), against the 1D solver's converged W(0) = 0.3689286.
+        flat (aspect ~ 177), and with them both elements converge to a wrong limit of ``W(0)``
+        on the pressurized cap, while without the layer both converge to the 1D solver's
+        (docs/history/fem-and-post.md).
     first_sectors : int
         Vertices on the first ring around the pole.
     punch_layer : bool, default True
         Resolve the bending layer at a flat punch's rim (width ``2^½ / tau``) with rim rings at
-        0.4 of its width: the force then converges at rate ~2.5 (Morley; with ``a / 4``
-        spacing its error sat at -4.6e-3 at level 0).  Costs triangles, since the sectors near
-        the rim follow the radial spacing: 43.5k -> 72.4k on the default scene, whose wrinkles
-        (rho > 0.5) do not feel the rim.
+        0.4 of its width: the force then converges under refinement (with ``a / 4`` spacing
+        its error stalls).  Costs triangles, since the sectors near the rim follow the radial
+        spacing; the default scene's wrinkles (rho > 0.5) do not feel the rim.
     onset_band : bool, default False
         Refine the near-threshold band ``rho <= 1.5`` to ``h_band = min(0.4 tau^(-1/2), 0.15
         tau^(-1/3))`` (0.026 at tau = 188; scaled by the level like every spacing), with
         ``max_radial_aspect = 2``: coarser, the discrete wrinkling modes lock and the onset
-        comes far too late (measured: +39 % at h = 0.087 on the default scene; see
-        :data:`ONSET_SPACING`).  Scenes that ask about wrinkles switch it on
+        comes far too late (see :data:`ONSET_SPACING`).  Scenes that ask about wrinkles switch it on
         (:func:`femshell.run.mesh_recipe`); runs that only follow the axisymmetric branch
         (force, profiles) do not need it: ``h_fine`` resolves that.
 
@@ -335,10 +328,9 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         fine_radius=float(min(1.25 * WRINKLED_ZONE_EDGE * math.sqrt(delta_max), radius)),
         h_coarse=min(h_coarse, radius / 4),
         growth=1.0 + 0.2 * scale,
-        # the indenter's own length scale must be resolved (measured, validation/compare_1d.py):
-        # a point load's Foppl core, where bending takes over from the rho^(-2/3) membrane
-        # stress, is rho ~ tau^(-3/2) (3.9e-4 at tau = 188): h_pole <= 0.25 tau^(-3/2)
-        # (without it Morley's force stalled at -3.2e-3 at level 0, -2.5e-3 at level 1).
+        # the indenter's own length scale must be resolved (validation/compare_1d.py): a point
+        # load's Foppl core, where bending takes over from the rho^(-2/3) membrane stress, is
+        # rho ~ tau^(-3/2): h_pole <= 0.25 tau^(-3/2), or the force error stalls.
         # Under a flat punch the pole is not special: grade from the rim spacing instead
         h_pole=(min(h_fine0 / 4, 0.5 / tau, 0.25 * tau ** -1.5) if punch_radius is None
                 else min(h_fine0, punch_radius / 4)) * scale,
@@ -346,14 +338,13 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         edge_rings=rings,
         punch_radius=None if punch_radius is None else float(punch_radius),
         # the bending layer at the punch rim, width 2^(1/2)/tau: rim rings at 0.4 of it
-        # (with a/4 spacing the Morley force error sat at -4.6e-3 at level 0)
         punch_rings=(rings if punch_radius is None or not punch_layer
                      else max(rings, math.ceil(punch_radius / (0.4 * math.sqrt(2.0) / tau
                                                                * scale)))),
         h_band=h_band if banded else None,
         band_radius=ONSET_BAND_RADIUS,
-        # with the band, sectors double only up to radial:arc = 2 (measured on the default
-        # scene with h = 0.029: onset in (2.72, 2.74) with 2, 60k triangles, as with 4, 96k)
+        # with the band, sectors double only up to radial:arc = 2: the onset is the same as
+        # with 4, on fewer triangles
         max_radial_aspect=2.0 if banded else 4.0,
     )
 

@@ -20,8 +20,8 @@ the thickness ``t`` and evaluating at ``z = ±t/2``, with ``grad grad w = (grad 
 
 that is ``t`` times the plate bending stress ``-E z / (1 - nu^2) [(1 - nu) kappa + nu tr kappa I]``.
 "Top" is the outer surface of the upright cap (ABAQUS' SPOS side for an outward normal).  Note the
-sign: ``DESIGN.md`` writes ``sigma ± ...`` with '+' for top; with ``W`` positive outward the '+'
-fiber is the inner (bottom) one.  A bowl ``W = x^2 / 2`` has its top fiber in compression.
+sign: with ``W`` positive outward, the fiber ``sigma + c [...]`` is the inner (bottom) one, not
+the top (``docs/method.md``, section on the model, states the same convention).  A bowl ``W = x^2 / 2`` has its top fiber in compression.
 """
 
 import numpy as np
