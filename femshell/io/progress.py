@@ -1,7 +1,6 @@
 """Where a run is: ``femshell status DIR``.
 
-The paper scenes run for hours (``paper-tau188-d33``: ~10 h of converged steps and failed
-attempts to delta = 30 on the 2-core VM), in several attempts joined by ``--resume``.  This module
+The paper scenes run for hours, in several attempts joined by ``--resume``.  This module
 reads a run folder -- ``summary.json``, ``steps.csv`` and, while there is work since the last
 converged step, the record of ``states/pending.npz`` (not its states) -- and says where the run is:
 the depth reached, the cost so far, the onset, the last steps, the attempt in progress, and the

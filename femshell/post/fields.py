@@ -97,8 +97,7 @@ def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[st
     quadratic least-squares fits over ``window`` rings (Savitzky-Golay; exact for quadratics --
     the rings should be no coarser than the mesh, the window at least two radial elements
     wide).  ``W`` is the P1 interpolant of the vertex values: on an axisymmetric state the polar
-    mesh imprints a small ``W1`` (measured 2e-6 to 2.5e-3 over ``rho = 0.5 ... 3`` on a
-    592-triangle cap), so ``W1' / W1`` means something only where wrinkles are.
+    mesh imprints a small ``W1``, so ``W1' / W1`` means something only where wrinkles are.
 
     These are the functions the paper's FT analysis writes its stiffnesses with
     (``K_curv = (1 - W0'')^2``, eqn:Kcurv; ``K_tens = sigma_rr0 (W1'/W1)^2``, eqn:Ktens), so
@@ -175,8 +174,7 @@ def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str 
 
     # at most a quarter of the sector count -- of the coarser side where a sector doubling lies
     # within 10 % inside the ring: the doubling's transition elements imprint a modulation of
-    # the face stresses (measured: m = 64 on 3-4 rings just outside the 128 -> 256 doubling of
-    # the default mesh, on the unwrinkled, stable axisymmetric state at delta = 3)
+    # the face stresses at a quarter of the finer count, even on an unwrinkled state
     resolvable = np.array([min(sectors_at(model.mesh, r), sectors_at(model.mesh, 0.9 * r))
                            for r in radii]) // 4
     return count_wrinkles(mps_sampler(model, x, fiber, sampling), radii, n_theta=n_theta,

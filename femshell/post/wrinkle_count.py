@@ -30,17 +30,12 @@ counted at each entry into the low band after the signal was last high.  The gap
 bands, ``(lower + upper) h`` (default ``0.6 h``), is the hysteresis: noise and round-off must
 swing across it to make an extra trough.
 
-Measured on ``cos(m theta)``, ``m = 26..65``, ``n_theta = 512..2048``, 50 noise seeds (see
-``tests/test_wrinkles.py``): exact up to Gaussian noise of 30 % of the amplitude, within ±1 at
-50 %; exact for an amplitude modulated 3:1 around the ring (``1 + 0.5 cos theta``), while at
-5.7:1 (``1 + 0.7 cos theta``) the weakest troughs are missed.  The FFT mode was exact in all of
-these; the prominence count (same smoothing) is exact to 30 % noise, ±1 at 50 % (raw, without
-smoothing: ±1 at 20 %, tens of troughs off at 50 %).
-
-Nearest-node sampling of a staggered polar point cloud (a mesh's nodes) gives exact counts from
-~3 nodes per wavelength on the ring (measured); at 2-3 it adds a few spurious troughs, which the
-FFT mode (still exact) exposes through ``m_err``; below 2 the pattern aliases and no criterion
-recovers it.  Mesh for ``m_max`` with >= 4 nodes per wavelength on the outermost wrinkled ring.
+Contract (``tests/test_wrinkles.py``): on ``cos(m theta)`` the count is exact up to Gaussian
+noise of 30 % of the amplitude and within ±1 at 50 %, and exact for an amplitude modulated 3:1
+around the ring; the FFT mode and the prominence count cross-check it.  Nearest-node sampling of
+a mesh's nodes needs ~3 nodes per wavelength on the ring (below, the FFT mode exposes spurious
+troughs through ``m_err``; below 2 the pattern aliases): mesh for ``m_max`` with >= 4 nodes per
+wavelength on the outermost wrinkled ring.  The measurements are in docs/history/fem-and-post.md.
 
 Wrinkled rings (:func:`count_wrinkles`)
 ---------------------------------------

@@ -186,8 +186,8 @@ def radial_mesh(outer_radius, tau=np.inf, refine=1.0, punch_radius=None, core_sp
 
     The default ``pole_spacing`` is ``min(1e-6, 1e-2 tau^(-3/2))``: under a point load the
     membrane's ``sigma ~ rho^(-2/3)`` gives way to the bending core ``W ~ rho^2 log rho`` at
-    ``rho ~ tau^(-3/2)``, which the first elements must resolve (measured: with 1e-6 at
-    ``tau = 1e4`` the force converges at second order only, 4e-7 relative error).
+    ``rho ~ tau^(-3/2)``, which the first elements must resolve (with a fixed ``1e-6`` the
+    force loses its convergence order at large ``tau``).
 
     Parameters
     ----------
