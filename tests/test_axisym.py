@@ -18,7 +18,7 @@ def default_path():
 
 
 def test_pressurized_flat_state_is_laplace_tension():
-    # DESIGN.md: uniform W0 = (1-nu)/2, U = 0 gives sigma = I/2 (Laplace's law)
+    # exact: uniform W0 = (1-nu)/2, U = 0 gives sigma = I/2 (Laplace's law), to round-off
     s = solve_unbounded(TAU, NU, 0.0)
     assert np.allclose(s.W, pressurized_deflection(NU), atol=1e-14)
     assert np.allclose(s.sigma_rr, 0.5, atol=1e-14)

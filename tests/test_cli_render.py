@@ -1,7 +1,7 @@
 """``femshell render DIR``: figures and renders of an existing run folder, clear errors otherwise.
 
 One tiny run (tau = 20 on a cap of radius 5, point indenter to delta = 1 and 2, a 592-triangle
-mesh, VTK series and wrinkle counts on; about 2 s) is made once and copied for each test.
+mesh, VTK series and wrinkle counts on) is made once and copied for each test.
 """
 
 import json

@@ -7,24 +7,19 @@ Default cap: tau = 188.83, nu = 0.3, L / l_p = 14.967; point indenter or the 5 m
     point: F = 0.47577209, 1.12541692, 2.69321759
     flat:  F = 0.67006009, 1.41932649, 3.14637335
 
-The 2D meshes must resolve the indenter's own length scale, as ``recipe_for`` now does
-(:func:`resolved_recipe`; the numbers below were measured with the earlier recipe):
+The 2D meshes must resolve the indenter's own length scale (:func:`resolved_recipe`), or the
+force error stalls under refinement:
 
 * point: the Foppl core.  Under a point load the membrane stress grows as rho^(-2/3) toward the
-  pole and bending takes over at rho ~ tau^(-3/2) = 3.9e-4.  ``recipe_for``'s pole spacing,
-  min(h_fine/4, 0.5/tau) 2^-level = 2.65e-3 at level 0, does not resolve it, and the force then
-  stalls: Morley -3.2e-3 (level 0), -2.5e-3 (level 1); at level 0 with h_pole / 4, / 16, / 64:
-  -4.5e-4, +7.0e-4, +8.6e-4 (the core error falls as h_pole^0.6-0.8 then saturates).  Argyris is
-  less sensitive but not immune: level -1 +1.0e-3 with the default pole, +2.3e-5 with h_pole / 16.
-* flat: the bending boundary layer at the contact rim (width 2^(1/2)/tau = 7.5e-3).  With the
-  default rim spacing a/4 2^-level (0.023 at level 0) Morley's force error is -4.6e-3 at level 0
-  (-4.3e-3 at level -1) and Argyris' +1.1e-2, +5.1e-3 (levels -2, -1): rate 1, because Argyris is
-  C2 at vertices and the curvature W_rr jumps at the clamped-like rim, a first-order error
-  ~0.075 h_rim.  Prescribing the rim Hessians as well is 5x worse (+5.2e-2 at level -2: locking),
-  so ``indenter_dofs`` is right to leave them free.
+  pole and bending takes over at rho ~ tau^(-3/2) = 3.9e-4: the pole spacing must be below it.
+* flat: the bending boundary layer at the contact rim (width 2^(1/2)/tau = 7.5e-3).  Argyris
+  converges at rate 1 there, because it is C2 at vertices and the curvature W_rr jumps at the
+  clamped-like rim; prescribing the rim Hessians as well locks, so ``indenter_dofs`` leaves them
+  free.
 
-All numbers measured with this file's protocol (rtol = 1e-10); the validation report
-``validation/reports/compare_1d/compare_1d.md`` has the full tables.
+Each bound sits above the error measured with this file's protocol (rtol = 1e-10) against the
+converged 1D forces; ``validation/reports/compare_1d/compare_1d.md`` has the full tables and
+docs/history/fem-and-post.md the numbers that chose the recipe.
 """
 
 import dataclasses
@@ -96,9 +91,8 @@ def observed_rates(errors):
 
 @pytest.mark.slow
 def test_morley_point_force_converges():
-    # measured (levels -2, -1, 0), delta = 0.5 / 1 / 2:
-    #   +2.27e-2 +1.30e-2 +5.07e-3 ; +6.08e-3 +3.26e-3 +1.17e-3 ; +1.51e-3 +7.96e-4 +2.79e-4
-    #   rates ~1.9-2.1 everywhere; level 1 (98k triangles, not run here): +3.8e-4 +2.0e-4 +6.8e-5
+    # measured rates ~1.9-2.1 everywhere, level 0 errors up to 1.5e-3 (table in
+    # docs/history/fem-and-post.md)
     errors = [force_errors("morley", level, "point") for level in (-2, -1, 0)]
     rates = observed_rates(errors)
     assert np.all(rates > 1.7), rates
@@ -107,11 +101,9 @@ def test_morley_point_force_converges():
 
 @pytest.mark.slow
 def test_morley_flat_force_converges():
-    # measured (levels -2, -1, 0, 1), delta = 0.5 / 1 / 2:
-    #   +1.17e-2 +6.86e-3 +2.31e-3 ; +1.79e-3 +5.62e-4 -3.00e-4 ; +2.86e-4 -5.2e-5 -2.80e-4 ;
-    #   +5.4e-5 -3.7e-5 -9.9e-5 (level 1, 123k triangles, not run here).  At delta = 0.5 the rate is
-    #   2.7, 2.6, 2.4; at delta = 1 and 2 the error changes sign between levels (a positive
-    #   rate-2 part and a smaller negative one), so only the delta = 0.5 rate is asserted
+    # at delta = 0.5 the measured rate is 2.4-2.7; at delta = 1 and 2 the error changes sign
+    # between levels (a positive rate-2 part and a smaller negative one), so only the
+    # delta = 0.5 rate is asserted (table in docs/history/fem-and-post.md)
     errors = [force_errors("morley", level, "flat") for level in (-2, -1, 0)]
     rates = observed_rates(errors)
     assert np.all(rates[:, 0] > 2.0), rates
@@ -120,8 +112,7 @@ def test_morley_flat_force_converges():
 
 @pytest.mark.slow
 def test_argyris_point_force_converges():
-    # measured (levels -2, -1), delta = 0.5 / 1 / 2: +6.7e-5 +1.61e-4 +1.96e-4 ;
-    #   +1.26e-5 +2.16e-5 +2.41e-5: rates 2.4, 2.9, 3.0
+    # measured rates 2.4-3.0, level -1 errors up to 2.4e-5 (docs/history/fem-and-post.md)
     errors = [force_errors("argyris", level, "point") for level in (-2, -1)]
     rates = observed_rates(errors)
     assert np.all(rates > 1.8), rates
@@ -130,8 +121,8 @@ def test_argyris_point_force_converges():
 
 @pytest.mark.slow
 def test_argyris_flat_force_converges():
-    # measured (levels -2, -1), delta = 0.5 / 1 / 2: +1.34e-3 +1.03e-3 +7.3e-4 ; +7.7e-4 +5.4e-4
-    # +3.8e-4: rate 0.8-1, the curvature jump at the rim (C2 Argyris vertices), error ~0.075 h_rim
+    # measured rate 0.8-1, the curvature jump at the rim (C2 Argyris vertices), error ~0.075 h_rim
+    # (docs/history/fem-and-post.md)
     errors = [force_errors("argyris", level, "flat") for level in (-2, -1)]
     rates = observed_rates(errors)
     assert np.all(rates > 0.7), rates

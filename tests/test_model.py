@@ -26,7 +26,7 @@ def random_admissible_state(model, scale=0.1, seed=0):
 
 def test_laplace_law_flat_state():
     """Uniform W0 = (1-nu)/2 with U = 0 is isotropic strain (1-nu)/2, stress 1/2 (Laplace's law
-    sigma = p R / 2; DESIGN.md's pressurized flat-state check)."""
+    sigma = p R / 2, the exact pressurized flat state), to round-off."""
     nu = 0.3
     w0 = np.full((4, 3), (1 - nu) / 2)
     sigma = membrane_stress(membrane_strain(np.zeros((2, 2, 4, 3)), np.zeros((2, 4, 3)), w0), nu)

@@ -63,7 +63,7 @@ def test_paper_scene_parameters(name):
     # the wrinkles are counted on the face: validation/reports/fiber_study_default/ (the faces
     # see them on ~10x more rings than the mid-surface)
     assert scene.outputs.fiber == "bottom"
-    if name != "default":  # the default scene predates [wrinkling]; it is not edited here
+    if name != "default":  # the paper scenes: follow the branch, auto mesh, VTK and plots
         assert scene.wrinkling.follow and scene.mesh.m_max == "auto"
         assert scene.outputs.vtk and scene.outputs.plots
 
@@ -71,7 +71,7 @@ def test_paper_scene_parameters(name):
 def test_scene_name_beside_a_folder_of_that_name(tmp_path, monkeypatch, capsys):
     # `femshell run paper-tau944-d5 --out paper-tau944-d5 --resume`, from the folder holding the
     # run: the argument names a folder there, not a scene file, so it is the packaged scene
-    # (was "cannot read scene file ...: Is a directory").  A file of that name still wins.
+    # (not "cannot read scene file ...: Is a directory").  A file of that name still wins.
     from femshell.cli import main
 
     monkeypatch.chdir(tmp_path)

@@ -11,19 +11,10 @@ The tension term is the model's geometric stiffness of the pre-stress ``T I`` ac
 (P1 vertex interpolant, modified Morley) or on the Argyris field.  Errors are relative L2 errors of
 the Morley / Argyris field itself, integrated with an order-6 rule.
 
-Measured (h = mesh.param(), levels 2-5 Morley / 1-4 Argyris; see the report):
-
-=====================  =============================================  =======================
-case                   Morley rel. L2 errors                          Argyris rel. L2 errors
-=====================  =============================================  =======================
-plate                  4.5e-1 1.2e-1 3.1e-2 7.8e-3 (rate 2.0)         1.6e-1 4.9e-2 1.2e-2 2.7e-3 (2.2)
-tension tau = 1        4.4e-1 1.2e-1 3.1e-2 7.8e-3 (2.0)              1.6e-1 4.8e-2 1.1e-2 2.7e-3 (2.2)
-tension tau = 100      5.1e-2 3.6e-2 3.4e-2 2.5e-2 (pre-asymptotic)   8.7e-2 2.5e-2 7.8e-3 1.8e-3 (2.0)
-tension tau = 1e4      7.2e-2 2.6e-2 9.6e-3 3.4e-3 (1.5)              6.5e-2 5.2e-2 2.7e-2 1.2e-2 (1.1)
-=====================  =============================================  =======================
-
-At tau = 100 the edge layer (width 1/k = 0.014) is not resolved by these uniform meshes; the
-Morley rate there climbs to 1 on level 6 (1.25e-2) and is tested as "decreasing" only.
+The rate windows and error bounds bracket the errors against these exact solutions on these
+meshes (the table of measured errors is in docs/history/fem-and-post.md).  At tau = 100 the edge
+layer (width 1/k = 0.014) is not resolved by uniform meshes: the Morley error there is tested as
+"decreasing" only.
 """
 
 import numpy as np
@@ -90,7 +81,7 @@ def fitted_rate(errors, sizes):
     return np.polyfit(np.log(sizes), np.log(errors), 1)[0]
 
 
-# (element, levels, tau, T, rate window, finest-error bound); windows from the measured table above
+# (element, levels, tau, T, rate window, finest-error bound); windows bracket the measured rates
 CASES = [
     ("morley", [2, 3, 4, 5], 1.0, 0.0, (1.8, 2.3), 1e-2),
     ("argyris", [1, 2, 3], 1.0, 0.0, (1.8, 2.6), 1.5e-2),
@@ -128,9 +119,8 @@ def test_argyris_tension_dominated_converges():
 @pytest.mark.slow
 @pytest.mark.parametrize("tau, finest", [(1.0, 6e-4), (100.0, 5e-3), (1e4, 8e-4)])
 def test_morley_pretensioned_fine_meshes(tau, finest):
-    """Levels 4-7 (up to 65k triangles).  Measured: tau = 1: 7.8e-3 ... 4.9e-4 (rate 2.0);
-    tau = 100: 3.4e-2 2.5e-2 1.3e-2 4.3e-3 (rate climbing to 1.55); tau = 1e4: 9.6e-3 3.4e-3
-    1.3e-3 6.1e-4 (rate 1.5 -> 1.1)."""
+    """Levels 4-7 (up to 65k triangles): the error against the exact solution falls; the bounds
+    sit above the finest measured errors (docs/history/fem-and-post.md)."""
     errors, sizes = plate_errors("morley", [4, 5, 6, 7], tau, 0.5)
     assert np.all(np.diff(errors) < 0)
     assert errors[-1] < finest
@@ -143,8 +133,8 @@ def test_morley_pretensioned_fine_meshes(tau, finest):
                                                  (100.0, (1.8, 2.4), 6e-4),
                                                  (1e4, (0.9, 1.4), 7e-3)])
 def test_fast_argyris_pretensioned_fine_meshes(tau, window, finest):
-    """femshell's reference-mapped Argyris, levels 2-5.  Measured: tau = 1: 4.8e-2 ... 6.5e-4
-    (rate 2.2); tau = 100: 2.5e-2 ... 4.3e-4 (2.0); tau = 1e4: 5.2e-2 ... 5.5e-3 (1.1)."""
+    """femshell's reference-mapped Argyris, levels 2-5: windows and bounds bracket the measured
+    rates and finest errors against the exact solution (docs/history/fem-and-post.md)."""
     argyris = pytest.importorskip("femshell.fem.argyris")
     errors, sizes = plate_errors(argyris.ElementTriArgyrisAffine(), [2, 3, 4, 5], tau, 0.5)
     assert window[0] <= fitted_rate(errors, sizes) <= window[1]

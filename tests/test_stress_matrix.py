@@ -81,8 +81,8 @@ class NanGradient:
 
 def test_newton_never_returns_a_nonfinite_state():
     # the energy falls along the step but the gradient there is NaN: femshell.solve.newton rejects the
-    # step (backtracks) and, out of steps, raises NewtonFailure -- it used to accept it and, at
-    # max_iter, return the NaN residual as converged (`res > rtol` is False for NaN)
+    # step (backtracks) and, out of steps, raises NewtonFailure; it must not return a NaN
+    # residual as converged at max_iter (`res > rtol` is False for NaN)
     from femshell.solve.newton import NewtonFailure, newton
 
     for max_iter in (1, 5):
@@ -91,8 +91,8 @@ def test_newton_never_returns_a_nonfinite_state():
 
 
 def test_tiny_cell_is_healthy(sm):
-    # tau = 188, 2096 triangles, pressurize and indent to delta = 0.5 (~3 s); measured
-    # F_2D/F_1D - 1 = +2.04e-2 (the coarse level -2 mesh; +1.5e-2 at delta = 1 in the matrix)
+    # tau = 188, 2096 triangles, pressurize and indent to delta = 0.5: the bound is 1.5x the
+    # force error of this coarse (level -2) mesh against the converged 1D solver, +2.04e-2
     row = sm.run_cell(sm.Cell("test", 188.0, depths=(0.5,)), wrinkles=False)
     assert row["newton_iterations"] > 0 and row["factorizations"] >= row["newton_iterations"]
     assert row["conditioning"]["inertia"][1] == 0       # a stable state
@@ -103,38 +103,39 @@ def test_tiny_cell_is_healthy(sm):
 
 
 # Each slow cell below is, computation for computation, a cell of the matrix (same scene, mesh and
-# path; only the group label differs), so the numbers in the comments are that cell's row of
-# validation/reports/stress_matrix/report.json (2026-12-13, 2-core VM under load).
+# path; only the group label differs): each force bound sits above that cell's error against the
+# converged 1D solver in validation/reports/stress_matrix/report.json (costs and history:
+# docs/history/fem-and-post.md).
 
 
 @pytest.mark.slow
 def test_tau_1e4_morley_point_to_delta_5(sm):
-    # 8496 triangles, 73 Newton iterations, 85 s: F_2D/F_1D - 1 = +3.1e-3, +2.0e-3 at delta = 1, 2;
-    # at delta = 5 (past the threshold, off the axisymmetric branch) -3.2e-2, not asserted
+    # F_2D/F_1D - 1 = +3.1e-3, +2.0e-3 at delta = 1, 2; at delta = 5 (past the threshold, off
+    # the axisymmetric branch) the 1D force is no reference, so it is not asserted
     row = sm.run_cell(sm.Cell("test", 1e4))
     assert_healthy(row, sm, force_tol=5e-3)
 
 
 @pytest.mark.slow
 def test_nu_049_tau_1e4(sm):
-    # the most nearly incompressible and the stiffest: 83 iterations, 112 s, +3.2e-3, +2.0e-3
+    # the most nearly incompressible and the stiffest: F_2D/F_1D - 1 = +3.2e-3, +2.0e-3
     row = sm.run_cell(sm.Cell("test", 1e4, nu=0.49))
     assert_healthy(row, sm, force_tol=5e-3)
 
 
 @pytest.mark.slow
 def test_flat_punch_tau_1888(sm):
-    # Morley, the 5 mm punch, to delta = 3: 2992 triangles, 33 iterations, 13 s;
-    # F_2D/F_1D - 1 = -1.4e-3, -9.5e-4 at delta = 1, 2 (-6.8e-3 at 3, past the threshold)
+    # Morley, the 5 mm punch, to delta = 3: F_2D/F_1D - 1 = -1.4e-3, -9.5e-4 at delta = 1, 2
+    # (-6.8e-3 at 3, past the threshold)
     row = sm.run_cell(sm.Cell("test", 1888.0, indenter="flat", depths=(1.0, 2.0, 3.0)))
     assert_healthy(row, sm, force_tol=5e-3)
 
 
 @pytest.mark.slow
 def test_deep_tau_188_coarse_to_delta_15(sm):
-    # Morley point, level -2 (mesh sized for delta = 60: 6768 triangles), steps up to 2: the
-    # deep cell's path through delta = 15 (18 steps, ~100 Newton iterations, no failed attempt);
-    # +8.2e-3 at delta = 2; at 15 the 2D force is 13.5 % below the axisymmetric 1D (wrinkled)
+    # Morley point, level -2 (mesh sized for delta = 60), steps up to 2: the deep cell's path
+    # through delta = 15; +8.2e-3 at delta = 2; at 15 the wrinkled 2D force lies below the
+    # axisymmetric 1D one, so only its growth is asserted
     row = sm.run_cell(sm.Cell("test", 188.0, depths=(2.0, 5.0, 15.0), mesh_delta=60.0,
                               max_step=2.0, budget_s=1e9))
     assert_healthy(row, sm, force_tol=1.5e-2)
@@ -144,10 +145,8 @@ def test_deep_tau_188_coarse_to_delta_15(sm):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=False, reason=(
-    "measured: the deep cell reached delta = 18.8 in 190 s, then two Newton attempts at delta = "
-    "19.6 ended at scaled residual 1.7e-9 and 4.0e-9 > rtol 1e-9 after 40 iterations (a residual "
-    "floor just above the tolerance in the wrinkled, indefinite state: 2 negative eigenvalues at "
-    "18.8); not run to delta = 30 here for lack of compute"))
+    "past delta ~ 19 Newton meets a residual floor just above rtol 1e-9 in the wrinkled, "
+    "indefinite state (docs/history/fem-and-post.md)"))
 def test_deep_tau_188_coarse_to_delta_30(sm):
     row = sm.run_cell(sm.Cell("test", 188.0, depths=(2.0, 5.0, 15.0, 30.0), mesh_delta=60.0,
                               max_step=2.0, budget_s=900.0))

@@ -1,9 +1,9 @@
 """The case function of validation/work_precision.py on its cheapest case (Morley + P2, level -2).
 
-Runs in ~5 s: a 2032-triangle mesh, pressurize + indent to delta = 1 by a point indenter.  The force
-bound 3e-2 is ~2x compare_1d's measured error at this mesh (+1.30e-2 at delta = 1, point indenter,
+A 2032-triangle mesh, pressurize + indent to delta = 1 by a point indenter.  The force bound 3e-2
+is ~2x this mesh's error against the converged 1D solver (+1.30e-2 at delta = 1, point indenter,
 Morley, resolved mesh, level -2; validation/reports/compare_1d/compare_1d.md), which this case
-repeats (measured +1.297e-2): it catches a broken case function or a regression, not the last digit.
+repeats: it catches a broken case function or a regression, not the last digit.
 """
 
 import math
