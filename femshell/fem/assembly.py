@@ -72,6 +72,17 @@ def _csr_keys(A):
     return rows * A.shape[1] + A.indices
 
 
+def _transposed_pattern(indptr, indices, shape):
+    """CSR pattern ``(perm, indptr_t, indices_t)`` of the transpose of the ``shape`` pattern
+    ``(indptr, indices)``: entry ``k'`` of the transpose is entry ``perm[k']`` of the original."""
+    label = sp.csr_matrix((np.arange(1, indices.size + 1, dtype=float), indices, indptr),
+                          shape=shape)
+    label_t = label.T.tocsr()
+    label_t.sort_indices()
+    perm_t = label_t.data.astype(np.intp) - 1
+    return perm_t, label_t.indptr.astype(np.int64), label_t.indices
+
+
 def _block_pattern(rows, cols, shape, extra=None):
     """CSR pattern of the entries ``(rows, cols)`` united with that of ``extra``, and the slot of
     each entry in it.
@@ -214,14 +225,20 @@ class MembraneAssembler:
         # -- the tangent's CSR pattern and the scatter slots --------------------------------
         self._build_pattern(sp.csr_matrix(model.membrane_uu), n_s, n_w)
         if self.fast_path:
-            # state-independent parts of K_uw, K_ww, assembled once into the compact block data:
-            # 1/(1-ν) ∫ ψ_j ∂_c φ_s  and  2/(1-ν) ∫ ψ_j ψ_k  (the W I part of the strain)
-            D = np.einsum("jqe,scqe,qe->csje", psi, G, dx) * self._cI          # (2, S, J, E)
-            M2 = np.einsum("jqe,kqe,qe->jke", psi, psi, dx) * (2.0 * self._cI)  # (J, J, E)
-            self._const_uw += np.bincount(self._slot_uw.ravel(), D.ravel(),
-                                          minlength=self._nnz_uw)
-            self._const_ww += np.bincount(self._slot_ww.ravel(), M2.ravel(),
-                                          minlength=self._nnz_ww)
+            self._add_constant_parts(psi, G, dx)
+
+    def _add_constant_parts(self, psi, G, dx):
+        """Add the state-independent parts of ``K_uw``, ``K_ww`` to the compact block data, once:
+        ``1/(1-ν) ∫ ψ_j ∂_c φ_s`` and ``2/(1-ν) ∫ ψ_j ψ_k`` (the ``W I`` part of the strain).
+
+        ``psi`` (J, Q, E), ``G`` (S, 2, Q, E) and ``dx`` (Q, E), as in :meth:`__init__`.
+        """
+        D = np.einsum("jqe,scqe,qe->csje", psi, G, dx) * self._cI          # (2, S, J, E)
+        M2 = np.einsum("jqe,kqe,qe->jke", psi, psi, dx) * (2.0 * self._cI)  # (J, J, E)
+        self._const_uw += np.bincount(self._slot_uw.ravel(), D.ravel(),
+                                      minlength=self._nnz_uw)
+        self._const_ww += np.bincount(self._slot_ww.ravel(), M2.ravel(),
+                                      minlength=self._nnz_ww)
 
     def _init_reference(self, ub, mb, G, psi, dpsi):
         r"""Reference-element data of the fast path (affine triangles, P1 membrane ``W``).
@@ -273,12 +290,7 @@ class MembraneAssembler:
             rows_ww, cols_ww, (n_w_glob, n_w_glob), extra=self.bending_stiffness)
         self._nnz_ww = ind_w.size
         # K_wu = K_uwᵀ: csr of the transpose, entry k' of which is entry perm[k'] of K_uw
-        label = sp.csr_matrix((np.arange(1, ind_b.size + 1, dtype=float), ind_b, ptr_b),
-                              shape=(n_u, n_w_glob))
-        label_t = label.T.tocsr()
-        label_t.sort_indices()
-        perm_t = label_t.data.astype(np.intp) - 1
-        ptr_bt, ind_bt = label_t.indptr.astype(np.int64), label_t.indices
+        perm_t, ptr_bt, ind_bt = _transposed_pattern(ptr_b, ind_b, (n_u, n_w_glob))
 
         # global rows: top = [K_uu | K_uw], bottom = [K_wu | K_ww + B]
         len_a, len_b = np.diff(K_uu.indptr), np.diff(ptr_b)
@@ -427,38 +439,51 @@ class MembraneAssembler:
     def _element_tangents(self, st):
         """``K_uw`` (2, S, J, E) and ``K_ww`` (J, J, E) element matrices; on the fast path
         without their state-independent parts (assembled once into ``_const_uw/ww``)."""
+        if self.fast_path:
+            return self._reference_element_tangents(st)
+        return self._general_element_tangents(st)
+
+    def _reference_element_tangents(self, st):
+        """Fast path (P1 membrane ``W``, affine triangles): ``g`` and ``a_j`` constant per
+        element, ``K_ww`` as a rank-4 sum (module docstring); shapes as in
+        :meth:`_element_tangents`."""
         c1, c2, cI = self._c1, self._c2, self._cI
         g = st["g"]
-        if self.fast_path:
-            a = self._a
-            t = a[:, 0] * g[0] + a[:, 1] * g[1]                        # t_j = g·a_j, (J, E)
-            # C S_j, S_j = sym(g ⊗ a_j):  (C S_j)[c, d], each (J, E)
-            cs_xx = c1 * g[0] * a[:, 0] + c2 * t
-            cs_yy = c1 * g[1] * a[:, 1] + c2 * t
-            cs_xy = 0.5 * c1 * (g[0] * a[:, 1] + g[1] * a[:, 0])
-            # K_uw[c, s, j] = Σ_i ∫̂∂̂_iφ̂_s  |det J| Σ_d J⁻¹[i, d] (C S_j)[c, d]
-            ij, det = self._inv_jac, self._detabs
-            Y = np.empty((2, 2) + t.shape)                             # (c, i, J, E)
-            for i in range(2):
-                Y[0, i] = (det * ij[i, 0]) * cs_xx + (det * ij[i, 1]) * cs_xy
-                Y[1, i] = (det * ij[i, 0]) * cs_xy + (det * ij[i, 1]) * cs_yy
-            k_uw = np.einsum("si,cije->csje", self._ref_gbar, Y)           # (2, S, J, E)
-            sxx, syy, sxy = (np.einsum("qe,qe->e", s, self._dx) for s in st["sigma"])  # σ̄
-            # K_ww as a rank-4 sum  Σ_r L_r[j] R_r[k]  (one pass over the (J, J, E) output):
-            #   a_j · (σ̄ + α I) a_k + t_j (β t_k + m_k/(1-ν)) + m_j t_k/(1-ν),
-            #   α = c1/2 |T| g·g,  β = (c1/2 + c2) |T|
-            area = self._area
-            alpha = 0.5 * c1 * area * (g[0] ** 2 + g[1] ** 2)
-            beta = (0.5 * c1 + c2) * area
-            m = self._m
-            L = np.stack([a[:, 0], a[:, 1], t, m])                             # (4, J, E)
-            R = np.stack([(sxx + alpha) * a[:, 0] + sxy * a[:, 1],
-                          sxy * a[:, 0] + (syy + alpha) * a[:, 1],
-                          beta * t + cI * m,
-                          cI * t])
-            k_ww = np.einsum("rje,rke->jke", L, R)
-            return k_uw, k_ww
-        # general kernel: everything at the quadrature points, element-first (E, J, Q)
+        a = self._a
+        t = a[:, 0] * g[0] + a[:, 1] * g[1]                        # t_j = g·a_j, (J, E)
+        # C S_j, S_j = sym(g ⊗ a_j):  (C S_j)[c, d], each (J, E)
+        cs_xx = c1 * g[0] * a[:, 0] + c2 * t
+        cs_yy = c1 * g[1] * a[:, 1] + c2 * t
+        cs_xy = 0.5 * c1 * (g[0] * a[:, 1] + g[1] * a[:, 0])
+        # K_uw[c, s, j] = Σ_i ∫̂∂̂_iφ̂_s  |det J| Σ_d J⁻¹[i, d] (C S_j)[c, d]
+        ij, det = self._inv_jac, self._detabs
+        Y = np.empty((2, 2) + t.shape)                             # (c, i, J, E)
+        for i in range(2):
+            Y[0, i] = (det * ij[i, 0]) * cs_xx + (det * ij[i, 1]) * cs_xy
+            Y[1, i] = (det * ij[i, 0]) * cs_xy + (det * ij[i, 1]) * cs_yy
+        k_uw = np.einsum("si,cije->csje", self._ref_gbar, Y)           # (2, S, J, E)
+        sxx, syy, sxy = (np.einsum("qe,qe->e", s, self._dx) for s in st["sigma"])  # σ̄
+        # K_ww as a rank-4 sum  Σ_r L_r[j] R_r[k]  (one pass over the (J, J, E) output):
+        #   a_j · (σ̄ + α I) a_k + t_j (β t_k + m_k/(1-ν)) + m_j t_k/(1-ν),
+        #   α = c1/2 |T| g·g,  β = (c1/2 + c2) |T|
+        area = self._area
+        alpha = 0.5 * c1 * area * (g[0] ** 2 + g[1] ** 2)
+        beta = (0.5 * c1 + c2) * area
+        m = self._m
+        L = np.stack([a[:, 0], a[:, 1], t, m])                             # (4, J, E)
+        R = np.stack([(sxx + alpha) * a[:, 0] + sxy * a[:, 1],
+                      sxy * a[:, 0] + (syy + alpha) * a[:, 1],
+                      beta * t + cI * m,
+                      cI * t])
+        k_ww = np.einsum("rje,rke->jke", L, R)
+        return k_uw, k_ww
+
+    def _general_element_tangents(self, st):
+        """General kernel: every term at the quadrature points, element-first; shapes as in
+        :meth:`_element_tangents`."""
+        c1, c2 = self._c1, self._c2
+        g = st["g"]
+        # arrays element-first (E, J, Q)
         dx, psi, dpsi = self._dx[:, None, :], self._psi, self._dpsi
         g0, g1 = g[0][:, None, :], g[1][:, None, :]
         # δε_j = sym(g ⊗ a_j) + ψ_j I, components (xx, yy, xy)

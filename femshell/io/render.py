@@ -128,7 +128,8 @@ def check_rendering() -> None:
 
 
 def default_radius(delta: float, cap_radius: float | None = None) -> float:
-    """View radius: 1.5 x the wrinkled zone's outer edge ``ZONE_OUTER delta^(1/2)``, at most the cap.
+    """View radius: 1.5 x the wrinkled zone's outer edge ``ZONE_OUTER delta^(1/2)``, at most
+    the cap.
 
     Parameters
     ----------
@@ -173,7 +174,7 @@ def _title(tau, delta):
 def _field_label(field):
     if field.startswith("mps"):
         fiber = field[4:]
-        sub = rf"\min" if not fiber else rf"\min,\,\mathrm{{{fiber}}}"
+        sub = r"\min" if not fiber else rf"\min,\,\mathrm{{{fiber}}}"
         return rf"$\sigma^{{(p)}}_{{{sub}}} \; / \; pR$"
     labels = {"W": r"$W$", "sigma_rr": r"$\sigma_{\rho\rho} \; / \; pR$",
               "sigma_tt": r"$\sigma_{\theta\theta} \; / \; pR$"}
@@ -253,11 +254,41 @@ def render_step(vtu_path, png_path, field: str = "mps", warp: float | None = Non
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.colors as mcolors
     import matplotlib.pyplot as plt
-    from matplotlib.cm import ScalarMappable
 
     vtu_path, png_path = Path(vtu_path), Path(png_path)
+    grid = _read_scalar_field(pv, vtu_path, field)
+    rho = np.hypot(grid.points[:, 0], grid.points[:, 1])
+    if cap_radius is None:
+        cap_radius = float(rho.max())
+    if radius is None:
+        radius = default_radius(delta, cap_radius) if delta is not None else float(rho.max())
+    grid.point_data["rho"] = rho
+    surface, warp = _warped_view(grid, vtu_path, radius, curvature, warp)
+
+    shown = np.asarray(surface.point_data[field], dtype=float)
+    stress = field.startswith(_STRESS_PREFIXES)
+    if tension_grey is None:
+        tension_grey = stress
+    compressed = bool(np.any(shown < 0))
+    if clim is None:
+        clim = _default_colour_range(shown, stress, compressed)
+    colormap = plt.get_cmap(cmap)
+    if tension_grey:
+        colormap = colormap.with_extremes(over=TENSION_COLOR)
+
+    image = _screenshot(pv, surface, field, colormap, clim, tension_grey, elevation, azimuth,
+                        window_size)
+    note = (f"radius {radius:.3g} $l_p$, height x{warp:.3g}"
+            + (", cap shape included" if curvature else ", deflection only"))
+    _compose_picture(image, png_path, window_size, _title(tau, delta) or vtu_path.stem, field,
+                     colormap, clim, tension_grey, stress and not compressed, note)
+    return png_path
+
+
+def _read_scalar_field(pv, vtu_path, field):
+    """The ``.vtu`` at ``vtu_path`` as a pyvista grid, checked to carry ``W`` and the scalar
+    point field ``field`` (``ValueError`` naming the fields it has otherwise)."""
     grid = pv.read(str(vtu_path))
     if "W" not in grid.point_data:
         raise ValueError(f"{vtu_path} has no point field 'W' (deflection) to warp by; fields: "
@@ -269,12 +300,16 @@ def render_step(vtu_path, png_path, field: str = "mps", warp: float | None = Non
     if values.ndim != 1:
         raise ValueError(f"field {field!r} has shape {values.shape}; render a scalar field "
                          "(e.g. 'mps', 'W', 'sigma_tt')")
-    rho = np.hypot(grid.points[:, 0], grid.points[:, 1])
-    if cap_radius is None:
-        cap_radius = float(rho.max())
-    if radius is None:
-        radius = default_radius(delta, cap_radius) if delta is not None else float(rho.max())
-    grid.point_data["rho"] = rho
+    return grid
+
+
+def _warped_view(grid, vtu_path, radius, curvature, warp):
+    """The surface of the cells within ``radius`` (``l_p``; point data ``rho`` set), lifted to
+    ``z = warp (W - rho^2 / 2)`` (without the cap term if not ``curvature``), with normals.
+
+    ``warp`` None: :data:`AUTO_HEIGHT` times the view's diameter over the height range.
+    Returns ``(surface, warp)``.
+    """
     view = grid.clip_scalar(scalars="rho", value=float(radius), invert=True)
     if view.n_cells == 0:
         raise ValueError(f"no cell of {vtu_path} lies within radius {radius:g}")
@@ -290,26 +325,28 @@ def render_step(vtu_path, png_path, field: str = "mps", warp: float | None = Non
     points[:, 2] = warp * z
     surface.points = points
     surface = surface.compute_normals(auto_orient_normals=True, split_vertices=False)
+    return surface, warp
 
-    shown = np.asarray(surface.point_data[field], dtype=float)
-    stress = field.startswith(_STRESS_PREFIXES)
-    if tension_grey is None:
-        tension_grey = stress
-    compressed = bool(np.any(shown < 0))
-    if clim is None:
-        if stress:
-            low = float(np.percentile(shown, 1.0))
-            if not low < 0:  # a few compressed points only, or none: their own minimum
-                low = float(shown.min()) if compressed else -1.0
-            clim = (low, 0.0)
-        else:
-            clim = (float(shown.min()), float(shown.max()))
-            if clim[1] <= clim[0]:
-                clim = (clim[0] - 0.5, clim[0] + 0.5)
-    colormap = plt.get_cmap(cmap)
-    if tension_grey:
-        colormap = colormap.with_extremes(over=TENSION_COLOR)
 
+def _default_colour_range(shown, stress, compressed):
+    """Colour range of the values ``shown``: for a stress, ``(P1, 0)`` with ``P1`` the 1st
+    percentile (robust against the indenter's stress concentration; the minimum if that is not
+    compressive); otherwise the values' range (widened to 1 if constant)."""
+    if stress:
+        low = float(np.percentile(shown, 1.0))
+        if not low < 0:  # a few compressed points only, or none: their own minimum
+            low = float(shown.min()) if compressed else -1.0
+        return (low, 0.0)
+    clim = (float(shown.min()), float(shown.max()))
+    if clim[1] <= clim[0]:
+        clim = (clim[0] - 0.5, clim[0] + 0.5)
+    return clim
+
+
+def _screenshot(pv, surface, field, colormap, clim, tension_grey, elevation, azimuth,
+                window_size):
+    """Off-screen picture of ``surface`` coloured by ``field``, seen from ``elevation`` and
+    ``azimuth`` (degrees), as an RGB array cropped to the shell."""
     background = (255, 255, 255)
     plotter = pv.Plotter(off_screen=True, window_size=tuple(int(s) for s in window_size))
     try:
@@ -327,7 +364,17 @@ def render_step(vtu_path, png_path, field: str = "mps", warp: float | None = Non
         image = np.asarray(plotter.screenshot(None, return_img=True))
     finally:
         plotter.close()
-    image = _crop(image[..., :3], background)
+    return _crop(image[..., :3], background)
+
+
+def _compose_picture(image, png_path, window_size, title, field, colormap, clim, tension_grey,
+                     all_tensile, note):
+    """Lay out ``image`` with ``title``, a colour bar of ``field`` (or, where ``all_tensile``
+    and ``tension_grey``, a note that it is tensile everywhere) and the scale ``note``, on a
+    page :data:`PAGE_WIDTH` inches wide; write it to ``png_path`` (its folder created)."""
+    import matplotlib.colors as mcolors
+    import matplotlib.pyplot as plt
+    from matplotlib.cm import ScalarMappable
 
     width, height = window_size
     dpi = width / PAGE_WIDTH  # same layout and relative font sizes at every window size
@@ -336,9 +383,8 @@ def render_step(vtu_path, png_path, field: str = "mps", warp: float | None = Non
         ax = fig.add_axes((0.01, 0.02, 0.81, 0.88))
         ax.imshow(image, interpolation="antialiased")
         ax.set_axis_off()
-        title = _title(tau, delta)
-        fig.suptitle(title or vtu_path.stem, y=0.97, fontsize=13)
-        if tension_grey and stress and not compressed:
+        fig.suptitle(title, y=0.97, fontsize=13)
+        if tension_grey and all_tensile:
             fig.text(0.91, 0.5, f"{_field_label(field)}\n" + r"$\geq 0$ everywhere" + "\n(grey)",
                      ha="center", va="center", fontsize=9, linespacing=1.6,
                      bbox=dict(boxstyle="round", fc=TENSION_COLOR, ec="0.6"))
@@ -350,14 +396,11 @@ def render_step(vtu_path, png_path, field: str = "mps", warp: float | None = Non
             if tension_grey:
                 cax.text(0.5, 1.07, r"$\geq 0$", transform=cax.transAxes, ha="center",
                          va="bottom", fontsize=9, color="0.35")
-        fig.text(0.01, 0.01, f"radius {radius:.3g} $l_p$, height x{warp:.3g}"
-                 + (", cap shape included" if curvature else ", deflection only"),
-                 fontsize=7, color="0.4")
+        fig.text(0.01, 0.01, note, fontsize=7, color="0.4")
         png_path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(png_path, dpi=dpi)
     finally:
         plt.close(fig)
-    return png_path
 
 
 def render_run(run_dir, out_dir=None, field: str = "mps", warp: float | None = None,
