@@ -256,7 +256,8 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
     radius : float
         Cap radius ``L / l_p`` (14.97 for the paper's cap at tau = 188).
     m_max : int
-        Largest wave number to resolve (e.g. ``1.2 * m_edge``, ``m_edge ≈ TABLE_EDGE tau^½ delta^½``).
+        Largest wave number to resolve (e.g. ``1.2 * m_edge``, ``m_edge ≈ TABLE_EDGE tau^½
+        delta^½``, :data:`femshell.reference.theory.TABLE_EDGE` = 2.26).
     delta_max : float
         Deepest indentation of the run; sets ``fine_radius = 1.25 * ZONE_OUTER * delta_max^½``
         (the far-from-threshold outer edge of the wrinkled zone, plus 25 %), at most ``radius``.

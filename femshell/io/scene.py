@@ -519,14 +519,15 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
             raise SceneError(
                 f"[mesh] m_max = {mesh.m_max} is too coarse for the wrinkles this scene asks for: "
                 f"the far-from-threshold edge prediction at tau = {shell.tau:.4g}, delta = "
-                f"{max(depths)} is m_edge = {TABLE_EDGE:g} tau^(1/2) delta^(1/2) = {needed}; set m_max >= "
+                f"{max(depths)} is m_edge = {TABLE_EDGE:g} tau^(1/2) delta^(1/2) = {needed}; "
+                f"set m_max >= "
                 f"{needed} or m_max = \"auto\"")
     return Scene(name=top["name"], shell=shell, indenter=indenter, mesh=mesh, solver=solver,
                  outputs=outputs, wrinkling=wrinkling, source=source)
 
 
 def edge_wave_number_estimate(tau: float, delta: float) -> int:
-    """``ceil(m_edge)``, ``m_edge = TABLE_EDGE tau^(1/2) delta^(1/2)`` (2.26, paper, section 6): the largest
+    """``ceil(m_edge)``, ``m_edge = 2.26 tau^(1/2) delta^(1/2)`` (paper, section 6): the largest
     wave number expected far from threshold, at the outer edge of the wrinkled zone."""
     return math.ceil(TABLE_EDGE * math.sqrt(tau * delta))
 

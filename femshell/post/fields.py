@@ -1,7 +1,8 @@
 """From a converged state to what a user looks at: P1 point fields and wrinkle counts.
 
 Post-processing reads states; it never drives a run.  The fields are the L2 projections onto P1 of
-the membrane stress and of the Hessian of ``W`` (:meth:`femshell.fem.model.ShellModel.nodal_membrane_stress`,
+the membrane stress and of the Hessian of ``W``
+(:meth:`femshell.fem.model.ShellModel.nodal_membrane_stress`,
 :meth:`~femshell.fem.model.ShellModel.nodal_hessian`), combined into fiber stresses and principal
 values by :mod:`femshell.fem.stress`.
 """
@@ -10,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from femshell.fem.stress import (fiber_stress, minimum_principal_direction, minimum_principal_stress,
-                     polar_components)
+from femshell.fem.stress import (fiber_stress, minimum_principal_direction,
+                                 minimum_principal_stress, polar_components)
 from femshell.post.wrinkle_count import WrinkleCount, count_wrinkles, nearest_node_sampler
 from femshell.reference.theory import ZONE_OUTER
 
@@ -53,8 +54,9 @@ def mps_sampler(model, x, fiber: str = "mid", sampling: str = "fe"):
     r"""A sampler ``f(x, y)`` of the minimum principal stress, for :func:`count_wrinkles`.
 
     ``sampling="fe"`` evaluates the P1-projected stress and Hessian at the points by linear
-    interpolation in the containing triangle (the P1 finite element field); ``"nearest"`` takes the value of the
-    nearest vertex, as the paper did with MATLAB's ``griddata(..., 'nearest')`` on ABAQUS nodes.
+    interpolation in the containing triangle (the P1 finite element field); ``"nearest"`` takes
+    the value of the nearest vertex, as the paper did with MATLAB's ``griddata(..., 'nearest')``
+    on ABAQUS nodes.
     """
     if sampling == "nearest":
         return nearest_node_sampler(model.mesh.p, point_fields(model, x, fiber)["mps"])
@@ -158,7 +160,8 @@ def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[st
 
 def wrinkle_radii(delta: float, cap_radius: float, n_rings: int = 80) -> np.ndarray:
     r"""Ring radii for counting: from just outside the indenter to 1.5x the far-from-threshold outer
-    edge of the wrinkled zone ``ZONE_OUTER δ^(1/2)`` (1.19) (paper, section 5.2), at most 0.9 of the cap."""
+    edge of the wrinkled zone ``ZONE_OUTER δ^(1/2)`` (1.19; paper, section 5.2), at most 0.9 of
+    the cap."""
     outer = min(1.5 * ZONE_OUTER * np.sqrt(max(delta, 1.0)), 0.9 * cap_radius)
     return np.linspace(0.05 * outer, outer, n_rings)
 
