@@ -1,4 +1,4 @@
-"""The pure comparison functions of validation/work_precision_wrinkled.py (no FE run, < 1 s).
+"""The pure comparison functions of validation/work_precision_wrinkled.py (no FE run).
 
 Two synthetic wrinkles.csv tables (as csv.DictReader gives them: strings) with known answers:
 the m(rho) error is the median over the rings both tables call wrinkled of |m - m_ref| / m_ref,
