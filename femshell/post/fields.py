@@ -1,7 +1,8 @@
 """From a converged state to what a user looks at: P1 point fields and wrinkle counts.
 
 Post-processing reads states; it never drives a run.  The fields are the L2 projections onto P1 of
-the membrane stress and of the Hessian of ``W`` (:meth:`femshell.fem.model.ShellModel.nodal_membrane_stress`,
+the membrane stress and of the Hessian of ``W``
+(:meth:`femshell.fem.model.ShellModel.nodal_membrane_stress`,
 :meth:`~femshell.fem.model.ShellModel.nodal_hessian`), combined into fiber stresses and principal
 values by :mod:`femshell.fem.stress`.
 """
@@ -10,9 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from femshell.fem.stress import (fiber_stress, minimum_principal_direction, minimum_principal_stress,
-                     polar_components)
+from femshell.fem.stress import (fiber_stress, minimum_principal_direction,
+                                 minimum_principal_stress, polar_components)
 from femshell.post.wrinkle_count import WrinkleCount, count_wrinkles, nearest_node_sampler
+from femshell.reference.theory import ZONE_OUTER
 
 __all__ = ["point_fields", "mps_sampler", "wrinkle_radii", "wrinkles_of_state", "base_state"]
 
@@ -52,8 +54,9 @@ def mps_sampler(model, x, fiber: str = "mid", sampling: str = "fe"):
     r"""A sampler ``f(x, y)`` of the minimum principal stress, for :func:`count_wrinkles`.
 
     ``sampling="fe"`` evaluates the P1-projected stress and Hessian at the points by linear
-    interpolation in the containing triangle (the P1 finite element field); ``"nearest"`` takes the value of the
-    nearest vertex, as the paper did with MATLAB's ``griddata(..., 'nearest')`` on ABAQUS nodes.
+    interpolation in the containing triangle (the P1 finite element field); ``"nearest"`` takes
+    the value of the nearest vertex, as the paper did with MATLAB's ``griddata(..., 'nearest')``
+    on ABAQUS nodes.
     """
     if sampling == "nearest":
         return nearest_node_sampler(model.mesh.p, point_fields(model, x, fiber)["mps"])
@@ -96,8 +99,7 @@ def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[st
     quadratic least-squares fits over ``window`` rings (Savitzky-Golay; exact for quadratics --
     the rings should be no coarser than the mesh, the window at least two radial elements
     wide).  ``W`` is the P1 interpolant of the vertex values: on an axisymmetric state the polar
-    mesh imprints a small ``W1`` (measured 2e-6 to 2.5e-3 over ``rho = 0.5 ... 3`` on a
-    592-triangle cap), so ``W1' / W1`` means something only where wrinkles are.
+    mesh imprints a small ``W1``, so ``W1' / W1`` means something only where wrinkles are.
 
     These are the functions the paper's FT analysis writes its stiffnesses with
     (``K_curv = (1 - W0'')^2``, eqn:Kcurv; ``K_tens = sigma_rr0 (W1'/W1)^2``, eqn:Ktens), so
@@ -158,8 +160,9 @@ def base_state(model, x, radii, n_theta: int = 1024, window: int = 5) -> dict[st
 
 def wrinkle_radii(delta: float, cap_radius: float, n_rings: int = 80) -> np.ndarray:
     r"""Ring radii for counting: from just outside the indenter to 1.5x the far-from-threshold outer
-    edge of the wrinkled zone ``1.19 δ^(1/2)`` (paper, section 5.2), at most 0.9 of the cap."""
-    outer = min(1.5 * 1.19013 * np.sqrt(max(delta, 1.0)), 0.9 * cap_radius)
+    edge of the wrinkled zone ``ZONE_OUTER δ^(1/2)`` (1.19; paper, section 5.2), at most 0.9 of
+    the cap."""
+    outer = min(1.5 * ZONE_OUTER * np.sqrt(max(delta, 1.0)), 0.9 * cap_radius)
     return np.linspace(0.05 * outer, outer, n_rings)
 
 
@@ -174,8 +177,7 @@ def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str 
 
     # at most a quarter of the sector count -- of the coarser side where a sector doubling lies
     # within 10 % inside the ring: the doubling's transition elements imprint a modulation of
-    # the face stresses (measured: m = 64 on 3-4 rings just outside the 128 -> 256 doubling of
-    # the default mesh, on the unwrinkled, stable axisymmetric state at delta = 3)
+    # the face stresses at a quarter of the finer count, even on an unwrinkled state
     resolvable = np.array([min(sectors_at(model.mesh, r), sectors_at(model.mesh, 0.9 * r))
                            for r in radii]) // 4
     return count_wrinkles(mps_sampler(model, x, fiber, sampling), radii, n_theta=n_theta,
