@@ -42,7 +42,7 @@ def main():
     from femshell.run import _newton_options, build_model
     from femshell.io.scene import load_scene
     from femshell.wrinkling import BranchFollower
-    from femshell.wrinkling.onset import _indenter_constraints
+    from femshell.wrinkling.onset import indenter_constraints
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
@@ -68,7 +68,7 @@ def main():
                          "branch: pick a step past the onset")
     x_p, x_a, d_a = state(0), state(args.step), float(row["delta"])
     kind, radius = scene.indenter.kind, scene.indenter.radius or None
-    admissible = _indenter_constraints(model, constraints, x_p, kind, radius)   # delta -> cons
+    admissible = indenter_constraints(model, constraints, x_p, kind, radius)   # delta -> cons
     options = _newton_options(scene)
 
     def follower():                       # a fresh follower, its check made at the start state

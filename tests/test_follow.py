@@ -15,6 +15,8 @@ import pytest
 import scipy.sparse as sp
 
 from femshell import wrinkling
+from femshell.fem.model import EquilibriumProblem
+from femshell.options import FollowOptions
 from femshell.solve.newton import NewtonFailure, newton
 from femshell.solve.path import indent, indenter_dofs, tangent_predictor
 from femshell.wrinkling import BranchFollower, axisymmetric_newton, slide
@@ -91,7 +93,7 @@ def test_predictor_after_a_check_that_found_the_tangent_singular(tiny, monkeypat
 
     follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
     with monkeypatch.context() as mp:
-        mp.setattr(wrinkling, "factorize", singular)
+        mp.setattr(wrinkling.onset, "factorize", singular)
         rec = follower._check(cons, x)
     assert rec["negative_eigenvalues"] == 0 and rec["lowest_eigenvalue"] > 0  # from eigsh
     assert follower._tangent["factor"] is None and follower._tangent["x"] is x
@@ -101,8 +103,8 @@ def test_predictor_after_a_check_that_found_the_tangent_singular(tiny, monkeypat
 
 
 def test_a_steps_first_attempt_is_capped_and_its_retry_from_the_same_state_is_not(tiny):
-    # femshell.solve.path.STEP_MAX_ITERATIONS: with a follower the first attempt at a step stops after
-    # 40 Newton iterations (a step that had not converged by 40 did not by 100 either), the
+    # femshell.solve.path.STEP_MAX_ITERATIONS: with a follower the first attempt at a step stops
+    # after 40 Newton iterations (a step that had not converged by 40 did not by 100 either), the
     # retry from the same converged state gets the scene's max_iter, the next step is capped
     # again; without a follower (damped Newton sliding off a saddle by itself) nothing changes.
     from femshell.solve.path import STEP_MAX_ITERATIONS
@@ -149,8 +151,8 @@ def test_a_retry_past_the_switch_slides_and_a_first_attempt_does_not(tiny, monke
     def recording(name, function):
         return lambda *a, **o: calls.append((name, o["max_iter"])) or function(*a, **o)
 
-    monkeypatch.setattr(wrinkling, "slide", recording("slide", slide))
-    monkeypatch.setattr(wrinkling, "newton", recording("newton", newton))
+    monkeypatch.setattr(wrinkling.follow, "slide", recording("slide", slide))
+    monkeypatch.setattr(wrinkling.follow, "newton", recording("newton", newton))
     for retry, max_iter in ((False, 40), (True, 100)):
         _, _, residual, _, _ = follower.solve(cons, x, retry=retry, rtol=1e-11,
                                               max_iter=max_iter)
@@ -161,17 +163,17 @@ def test_a_retry_past_the_switch_slides_and_a_first_attempt_does_not(tiny, monke
 
 
 def test_a_failed_retry_slide_hands_its_last_state_to_the_halved_retry(tiny, monkeypatch):
-    # BranchFollower.solve/predict: a retry slide that used up SLIDE_MAX_ITERATIONS with the
+    # BranchFollower.solve/predict: a retry slide that used up slide_max_iterations with the
     # energy below its start's leaves its last state as the next predictor (the halved retry
     # slides on from it); a capped first attempt's failure leaves nothing.
     model, constraints, x_p = tiny
-    follower = BranchFollower(model, constraints, x_p, axisymmetric=False)
+    follower = BranchFollower(model, constraints, x_p, axisymmetric=False,
+                              options=FollowOptions(slide_max_iterations=2))
     _, cons, x = _indented_to(tiny, 0.25, 0.5)
-    problem = wrinkling.EquilibriumProblem(model, cons)
+    problem = EquilibriumProblem(model, cons)
     with pytest.raises(NewtonFailure):       # a first attempt: plain damped Newton
         follower.solve(cons, x, rtol=1e-14, max_iter=1)
     assert follower.predict(0.375, 0.25, x, cons) is None
-    monkeypatch.setattr(wrinkling, "SLIDE_MAX_ITERATIONS", 2)
     with pytest.raises(NewtonFailure, match="2 iterations in all") as failure:
         follower.solve(cons, x, retry=True, rtol=1e-14, max_iter=100)
     carried = follower.predict(0.375, 0.25, x, cons)
@@ -337,13 +339,13 @@ def test_a_kicks_slide_resumes_from_its_checkpoint(monkeypatch, stop_at):
     # sum(y^4)/4 (slides of ~17 iterations in chunks of 5), the stability check scripted -- the
     # step's state and the first kick's minimum are saddles, the second kick's is a minimum.
     problem = _Quartic()
-    monkeypatch.setattr(wrinkling, "EquilibriumProblem", lambda model, cons: problem)
-    monkeypatch.setattr(wrinkling, "wave_number", lambda *a, **k: 7)
+    monkeypatch.setattr(wrinkling.follow, "EquilibriumProblem", lambda model, cons: problem)
+    monkeypatch.setattr(wrinkling.follow, "wave_number", lambda *a, **k: 7)
 
     def kick(model, cons, x, kind, amplitude, seed=0, radii=None, mode=None):
         dx = amplitude * np.random.default_rng(seed).uniform(-1.0, 1.0, 3)
         return dx, dict(kind=kind, wave_number=7, amplitude=amplitude)
-    monkeypatch.setattr(wrinkling, "imperfection", kick)
+    monkeypatch.setattr(wrinkling.follow, "imperfection", kick)
     x0 = np.array([0.01, 0.0, -0.02])
     checked, saddles = [], [x0]
 
@@ -390,8 +392,8 @@ def test_a_kicks_slide_resumes_from_its_checkpoint(monkeypatch, stop_at):
 
 
 def test_indent_resumes_a_saddles_escape_without_solving_the_step_again(tiny):
-    # femshell.solve.path.indent: a checkpoint of the follower's escape from a converged step's saddle
-    # goes to on_pending with the step's own state and Newton numbers; with start["pending"] =
+    # femshell.solve.path.indent: a checkpoint of the follower's escape from a converged step's
+    # saddle goes to on_pending with the step's own state and Newton numbers; with start["pending"] =
     # that record the path does not solve the step again but hands the escape its checkpoint,
     # and the step's record carries the numbers of the solve before the interruption.
     model, constraints, x_p = tiny
@@ -450,7 +452,7 @@ def test_slide_stops_when_a_chunk_made_no_progress(monkeypatch):
         calls.append(max_iter)
         history = [dict(iteration=k, residual=1e-5, energy=-1.0) for k in range(max_iter + 1)]
         raise NewtonFailure(f"newton: no convergence in {max_iter} iterations", y, history)
-    monkeypatch.setattr(wrinkling, "newton", stuck)
+    monkeypatch.setattr(wrinkling.follow, "newton", stuck)
     with pytest.raises(NewtonFailure, match="no progress in the last chunk"):
         slide(None, np.zeros(3), max_iter=10)
     assert calls == [10]

@@ -18,7 +18,7 @@ from femshell.solve.path import indent, indenter_dofs, pressurize
 from femshell.wrinkling import (STABILITY_COLUMNS, OnsetMonitor, OnsetNotFound,
                                 axisymmetric_newton, axisymmetry_defect, find_onset, imperfection,
                                 locate_onset, mesh_rotation, switch_branch, wave_number)
-from femshell.wrinkling.onset import _Bracketed
+from femshell.wrinkling.onset import Bracketed
 
 
 def _polar(mesh):
@@ -98,7 +98,7 @@ def test_monitor_stops_at_first_unstable_step(tiny):
     model, constraints, x_p = tiny
     monitor = OnsetMonitor(model, constraints, x_p, k=3, eigen=False, check_from=0.3,
                            asymmetry_tol=-1.0)
-    with pytest.raises(_Bracketed):
+    with pytest.raises(Bracketed):
         indent(model, constraints, x_p, [1.0], initial_step=0.2, on_step=monitor)
     deltas = [r["delta"] for r in monitor.records]
     assert monitor.unstable[0] == deltas[-1] >= 0.3 > deltas[-2] == monitor.stable[0]
@@ -144,8 +144,8 @@ def _small_cap():
 
 @pytest.mark.slow
 def test_small_cap_onset_and_branch_switch():
-    # 1D NT (femshell.reference.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)): delta_c =
-    # 3.6358, m_c = 10.  Measured on this mesh (10k triangles, ~4 min here): delta_c = 3.5600
+    # 1D NT (femshell.reference.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
+    # delta_c = 3.6358, m_c = 10.  Measured on this mesh (10k triangles, ~4 min here): delta_c = 3.5600
     # (-2.1 %), m_c = 12 (bracket [3.559375, 3.560547], 2 negative eigenvalues there, m = 11
     # next; at tol = 1e-3 alone 4 were negative: the neutral curve is flat); the bisection
     # stays axisymmetric (asymmetry <= 2e-13).  Tolerances: 4 % and +-2.
@@ -183,7 +183,8 @@ def test_small_cap_onset_and_branch_switch():
 # ---------------------------------------------------------------------------------------------
 
 def test_onset_band_recipe_brackets_the_1d_onset_within_one_percent():
-    # 1D NT for this cap (femshell.reference.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
+    # 1D NT for this cap
+    # (femshell.reference.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
     # delta_c = 3.6358, m_c = 10; 1 % above it m = 9..12 are unstable (8 negative eigenvalues).
     # On recipe_for(..., onset_band=True) (h_band = 0.15 tau^(-1/3) = 0.038 on rho <= 1.5,
     # 256 sectors) the 2D branch must be stable 1 % below delta_c and unstable 1 % above, and

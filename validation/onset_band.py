@@ -36,7 +36,7 @@ from femshell.fem.model import ShellModel
 from femshell.reference.near_threshold import _DepthScan, near_threshold_onset
 from femshell.solve.path import indent, indenter_dofs, pressurize
 from femshell.wrinkling import axisymmetric_newton
-from femshell.wrinkling.onset import _stability
+from femshell.wrinkling.onset import equilibrium_stability
 
 
 def unstable_1d(scan, delta, m_top):
@@ -67,7 +67,7 @@ def branch_inertia(model, constraints, x_p, depths, kind, punch_radius):
             x, iterations, residual = axisymmetric_newton(model, cons, guess, rtol=1e-10,
                                                           max_iter=30)
             history.append((delta, x))
-        rec, vals, _ = _stability(model, cons, x, 6, None, eigen=True)
+        rec, vals, _ = equilibrium_stability(model, cons, x, 6, None, eigen=True)
         rec.update(delta=delta, newton_iterations=iterations, residual=float(residual),
                    lowest=vals.tolist())
         records.append(rec)

@@ -39,7 +39,7 @@ from femshell.post.fields import wrinkles_of_state
 from femshell.run import build_model
 from femshell.io.scene import load_scene
 from femshell.wrinkling import axisymmetric_newton, imperfection, wave_number
-from femshell.wrinkling.onset import _stability
+from femshell.wrinkling.onset import equilibrium_stability
 
 
 def main(argv=None):
@@ -88,7 +88,7 @@ def main(argv=None):
     problem = EquilibriumProblem(model, cons)
     result = newton(problem, cons.restrict(guess + dx), rtol=scene.solver.tol, max_iter=400)
     x = cons.expand(result.state)
-    rec, _, _ = _stability(model, cons, x, 4, None, eigen=False)
+    rec, _, _ = equilibrium_stability(model, cons, x, 4, None, eigen=False)
     x_run = state(final)
     e_run = problem.energy(cons.restrict(x_run))
     print(f"from noise (seed {args.seed}, amplitude {args.amplitude} delta) at delta {delta:g}: "

@@ -33,9 +33,10 @@ Each solve records Newton iterations, ``NewtonResult.factorizations`` (shifted s
 iteration), every numerical factorization (counted on ``SparseSolver.factorize``: including the
 shifts rejected by the inertia), wall time (``MKL_NUM_THREADS = OMP_NUM_THREADS = 1`` expected),
 final energy and scaled residual, the per-iteration history (residual, energy, shift, step), the
-inertia of the reduced tangent at the end state (``femshell.wrinkling._stability``: minimum or
-saddle), the dominant wave number (``femshell.wrinkling.wave_number``), the asymmetry, and the
-difference of the end state from the decade rule's (``max |W - W_decade| / max |W_decade|``).
+inertia of the reduced tangent at the end state
+(``femshell.wrinkling.equilibrium_stability``: minimum or saddle), the dominant wave number
+(``femshell.wrinkling.wave_number``), the asymmetry, and the difference of the end state from the
+decade rule's (``max |W - W_decade| / max |W_decade|``).
 
 Run::
 
@@ -204,12 +205,12 @@ class Cap:
         """Inertia, wave numbers and asymmetry of the equilibrium ``x``; ``x_axi``: the
         axisymmetric equilibrium of the same depth, for the wave number of the wrinkles."""
         from femshell.wrinkling import wave_number
-        from femshell.wrinkling.onset import _stability
+        from femshell.wrinkling.onset import equilibrium_stability
 
-        rec, _, _ = _stability(self.model, cons, x, 4, None, eigen=False)
+        rec, _, _ = equilibrium_stability(self.model, cons, x, 4, None, eigen=False)
         if rec["negative_eigenvalues"] > 0:     # how negative (a pattern's neutral rotation
             # is a zero mode, its sign round-off)
-            rec, _, _ = _stability(self.model, cons, x, 4, None, eigen=True)
+            rec, _, _ = equilibrium_stability(self.model, cons, x, 4, None, eigen=True)
         out = dict(negative_eigenvalues=int(rec["negative_eigenvalues"]),
                    lowest_eigenvalue=float(rec["lowest_eigenvalue"]),
                    minimum=rec["negative_eigenvalues"] == 0, asymmetry=rec["asymmetry"],
@@ -224,10 +225,10 @@ class Cap:
         """The follower's perturbation of ``x``: its lowest mode (or ``mode``) or seeded white
         noise (``kind="random"``), ``max |dW| = 1e-2 δ``."""
         from femshell.wrinkling import imperfection
-        from femshell.wrinkling.follow import _kick_seed
+        from femshell.wrinkling.follow import kick_seed
 
         return imperfection(self.model, cons, x, kind, AMPLITUDE * delta,
-                            seed=_kick_seed(0, delta, kick), mode=mode)
+                            seed=kick_seed(0, delta, kick), mode=mode)
 
     def axisymmetric(self, delta, start):
         """The axisymmetric equilibrium at ``delta`` (a saddle past the onset) by plain Newton

@@ -1,12 +1,16 @@
 """Diagnostics of a field on the polar mesh: azimuthal spectra, wave numbers, the mesh's
-rotation and the asymmetry of a state."""
+rotation and the asymmetry of a state.
+
+Rule: a wave number is the dominant azimuthal Fourier component of the deflection on rings,
+amplitude-weighted; the asymmetry is measured against the mesh's own rotation.  Why: the discrete
+"axisymmetric" states are invariant only under the mesh's rotation, not under every rotation.
+"""
 
 from __future__ import annotations
 
 import logging
 
 import numpy as np
-
 
 log = logging.getLogger(__name__)
 
@@ -16,14 +20,11 @@ log = logging.getLogger(__name__)
 DEFAULT_RADII = np.linspace(0.2, 3.0, 57)
 
 
-
-
-
 def azimuthal_power(points, values, radii=None, n_theta=1024):
     r"""Azimuthal Fourier power of a nodal field, summed over rings (amplitude-weighted).
 
-    Unlike :func:`femshell.solve.stability.azimuthal_spectrum` the rings are *not* normalized, so rings
-    where the field is negligible (outside the wrinkled band) do not add their round-off.
+    Unlike :func:`femshell.solve.stability.azimuthal_spectrum` the rings are *not* normalized,
+    so rings where the field is negligible (outside the wrinkled band) do not add their round-off.
 
     Parameters
     ----------
@@ -66,10 +67,9 @@ def mesh_rotation(mesh, max_order=64):
     ``2π / n`` maps the mesh onto itself (vertices and triangles), and that vertex permutation.
 
     A :func:`femshell.fem.mesh.polar_mesh` is invariant under rotation by one first-ring sector
-    (measured: ``n = first_sectors``, 8 by default); its discrete "axisymmetric" states are
-    invariant under that rotation only: they carry discretization harmonics ``m = 0 mod n``
-    (e.g. ``m = 32`` from the alternating diagonals of a 64-sector ring), measured at ~1e-3 of
-    ``W`` relative to the ring means on a level -1 mesh.
+    (``n = first_sectors``, 8 by default); its discrete "axisymmetric" states are invariant
+    under that rotation only: they carry discretization harmonics ``m = 0 mod n`` (e.g.
+    ``m = 32`` from the alternating diagonals of a 64-sector ring).
 
     Returns
     -------

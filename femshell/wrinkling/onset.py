@@ -1,4 +1,10 @@
-"""Stability along the axisymmetric path and the onset of wrinkling (bisection, m_c)."""
+"""Stability along the axisymmetric path and the onset of wrinkling (bisection, m_c).
+
+Rule: a state is unstable when its reduced tangent has a negative eigenvalue (inertia) or it has
+left the axisymmetric branch (``asymmetry > FollowOptions.asymmetry_tol``).  Why: a damped
+Newton step past ``δ_c`` may slide off the saddle by itself onto a stable wrinkled state, whose
+inertia alone would read as stable.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from femshell.fem.model import EquilibriumProblem
+from femshell.options import FOLLOW_DEFAULTS, FollowOptions
 from femshell.solve.linalg import factorize
 from femshell.solve.newton import NewtonFailure, newton
 from femshell.solve.path import indent, indenter_dofs
@@ -21,19 +28,46 @@ log = logging.getLogger(__name__)
 STABILITY_COLUMNS = ("negative_eigenvalues", "lowest_eigenvalue", "lowest_wave_number",
                      "asymmetry", "branch", "stability_wall_s")
 
+#: A state whose :func:`axisymmetry_defect` exceeds this has left the axisymmetric branch
+#: (:attr:`FollowOptions.asymmetry_tol`).
+ASYMMETRY_TOL = FOLLOW_DEFAULTS.asymmetry_tol
+
+#: A wrinkled equilibrium's single negative eigenvalue this small in magnitude is the pattern's
+#: neutral rotation, not a saddle (:attr:`FollowOptions.neutral_eigenvalue`).
+NEUTRAL_EIGENVALUE = FOLLOW_DEFAULTS.neutral_eigenvalue
 
 
-
-
-def _indenter_constraints(model, constraints, x_p, kind, punch_radius):
-    """``delta -> Constraints`` of the indented cap (as :func:`femshell.solve.path.indent` builds)."""
+def indenter_constraints(model, constraints, x_p, kind, punch_radius):
+    """``delta -> Constraints`` of the indented cap (as :func:`femshell.solve.path.indent`
+    builds them): the indenter's dofs prescribed at ``x_p - delta * shift``."""
     dofs, s = indenter_dofs(model, kind, punch_radius)
     base, shift = np.asarray(x_p)[dofs], s[dofs]
     return lambda delta: constraints.with_prescribed(dofs, base - delta * shift)
 
 
-def _stability(model, cons, x, k, radii, eigen=True, keep=None):
-    """Stability record of the equilibrium ``x`` under ``cons``, and ``(vals, modes)``.
+def _inertia(K):
+    """``(factor, negative, singular)`` of the reduced tangent ``K``: its factorization, the
+    negative-eigenvalue count (None where the backend gives no inertia) and whether it raised
+    as singular (then factor and count are None)."""
+    try:
+        factor = factorize(K)
+        negative = None if factor.inertia is None else int(factor.inertia[1])
+        return factor, negative, False
+    except np.linalg.LinAlgError:        # a zero eigenvalue: at (or on) a bifurcation
+        return None, None, True
+
+
+def equilibrium_stability(model, cons, x, k, radii, eigen=True, keep=None,
+                          options: FollowOptions = FOLLOW_DEFAULTS):
+    """Stability record of the equilibrium ``x`` (shape (n_dofs,)) under ``cons``, and
+    ``(vals, modes)`` (the ``k`` lowest eigenpairs, modes global; ``[nan], None`` unless
+    ``eigen`` or the inertia is missing).
+
+    The record has ``negative_eigenvalues`` (inertia), ``lowest_eigenvalue`` (Jacobi metric),
+    ``lowest_wave_number``, ``asymmetry`` and ``stability_wall_s``.  Without an inertia the
+    count is that of the eigenvalues below zero; a singular tangent's zero eigenvalue
+    (``|λ| <= singular_eigenvalue * max |λ|``) counts as unstable on the axisymmetric branch (a
+    bifurcation point) but not on a wrinkled state, where rotating the pattern is neutral.
 
     ``keep``: a dict that receives the tangent ``"tangent"``, its reduction ``"K"`` and the
     reduction's ``"factor"`` (the one that gave the inertia; None where the factorization found
@@ -42,16 +76,10 @@ def _stability(model, cons, x, k, radii, eigen=True, keep=None):
     t0 = time.perf_counter()
     tangent = model.tangent(x)
     K = model.reduce_tangent(tangent, cons)
-    try:
-        factor = factorize(K)
-        negative = None if factor.inertia is None else int(factor.inertia[1])
-        singular = False
-    except np.linalg.LinAlgError:        # a zero eigenvalue: at (or on) a bifurcation
-        factor, negative, singular = None, None, True
+    factor, negative, singular = _inertia(K)
     if keep is not None:
         # also when singular (factor None): a wrinkled state's tangent can be singular to
-        # round-off (the pattern's rotation; paper-tau944-d5 at delta = 2.5, m = 54, lowest
-        # eigenvalue 3e-14), and the next predictor still wants it
+        # round-off (the pattern's rotation), and the next predictor still wants it
         keep.update(tangent=tangent, K=K, factor=factor)
     del factor                           # (else its PARDISO slot stays taken)
     vals, modes, m = np.array([np.nan]), None, -1
@@ -60,12 +88,11 @@ def _stability(model, cons, x, k, radii, eigen=True, keep=None):
         modes = cons.Z @ vecs
         m = wave_number(model, modes[:, 0], radii)
     asymmetry = axisymmetry_defect(model, x)
-    if negative is None:                 # no inertia: signs of the eigenvalues.  A zero one, of
-        # a singular tangent, counts as unstable on the axisymmetric branch (a bifurcation
-        # point) but not on a wrinkled state, where rotating the pattern is a neutral mode
+    if negative is None:                 # no inertia: the signs of the eigenvalues
         scale = np.abs(vals).max()
-        wrinkled = asymmetry > ASYMMETRY_TOL
-        threshold = (-1e-10 if wrinkled else 1e-10) * scale if singular else 0.0
+        wrinkled = asymmetry > options.asymmetry_tol
+        zero = options.singular_eigenvalue
+        threshold = (-zero if wrinkled else zero) * scale if singular else 0.0
         negative = int(np.sum(vals < threshold))
     rec = dict(negative_eigenvalues=int(negative), lowest_eigenvalue=float(vals[0]),
                lowest_wave_number=int(m), asymmetry=asymmetry,
@@ -73,13 +100,14 @@ def _stability(model, cons, x, k, radii, eigen=True, keep=None):
     return rec, vals, modes
 
 
-def axisymmetric_newton(model, constraints, x0, rtol=1e-9, max_iter=20):
+def axisymmetric_newton(model, constraints, x0, rtol=None, max_iter=None,
+                        options: FollowOptions = FOLLOW_DEFAULTS):
     r"""Plain (undamped, unshifted) Newton from an axisymmetric predictor to the nearby
     equilibrium, stable or not.
 
-    Unlike :func:`femshell.solve.newton.newton`, whose Levenberg--Marquardt shift amplifies the
-    round-off wrinkle components at a saddle by up to ``1/μ`` per iteration, plain Newton solves
-    with the indefinite tangent itself, so a good predictor converges quadratically to the
+    Rule: solve with the indefinite tangent itself.  Why: damped Newton's Levenberg--Marquardt
+    shift amplifies the round-off wrinkle components at a saddle by up to ``1/μ`` per
+    iteration, while plain Newton from a good predictor converges quadratically to the
     axisymmetric saddle.  Use it from predictors O(step²) close (interpolation between
     converged states).
 
@@ -89,9 +117,11 @@ def axisymmetric_newton(model, constraints, x0, rtol=1e-9, max_iter=20):
         Shell and constraints (with the indenter) of the depth solved for.
     x0 : ndarray, shape (n_dofs,)
         Predictor (global).
-    rtol : float, default 1e-9
+    rtol : float, default ``options.rtol``
         On the scaled residual ``‖R_y‖ / ‖Zᵀ load‖``, as :func:`femshell.solve.newton.newton`.
-    max_iter : int, default 20
+    max_iter : int, default ``options.bisection_max_iter``
+    options : FollowOptions
+        Also ``divergence_factor``: the residual growth that stops the iteration.
 
     Returns
     -------
@@ -104,8 +134,8 @@ def axisymmetric_newton(model, constraints, x0, rtol=1e-9, max_iter=20):
     femshell.solve.newton.NewtonFailure
         If the residual grows or ``max_iter`` is reached (the predictor was too far).
     """
-    from femshell.solve.linalg import factorize
-
+    rtol = options.rtol if rtol is None else rtol
+    max_iter = options.bisection_max_iter if max_iter is None else max_iter
     problem = EquilibriumProblem(model, constraints)
     y = constraints.restrict(x0)
     g = problem.gradient(y)
@@ -118,7 +148,7 @@ def axisymmetric_newton(model, constraints, x0, rtol=1e-9, max_iter=20):
         g = problem.gradient(y)
         new = np.linalg.norm(g) / problem.residual_scale
         history.append(dict(iteration=it, residual=new))
-        if new > 10 * res and new > rtol:
+        if new > options.divergence_factor * res and new > rtol:
             raise NewtonFailure(f"axisymmetric_newton: residual grew from {res:.2e} to {new:.2e} "
                                 f"at iteration {it}; the predictor is too far (smaller bracket)",
                                 y, history)
@@ -129,36 +159,23 @@ def axisymmetric_newton(model, constraints, x0, rtol=1e-9, max_iter=20):
                         f"residual {res:.2e} > rtol {rtol:g})", y, history)
 
 
-class _Bracketed(Exception):
-    """Raised from :class:`OnsetMonitor` to stop :func:`~femshell.solve.path.indent` at the first
-    unstable step."""
-
-
-#: A state whose :func:`axisymmetry_defect` exceeds this has left the axisymmetric branch
-#: (measured: ~1e-15 on the branch, ~1e-2 on a wrinkled state).
-ASYMMETRY_TOL = 1e-8
-
-#: A wrinkled equilibrium whose tangent has a single negative eigenvalue this small in magnitude
-#: (``K φ = λ D φ``, ``D = diag |K|``, dimensionless) is not a saddle: the mode is the wrinkle
-#: pattern's rotation against the mesh, neutral up to the mesh's discrete symmetry (measured on
-#: the default scene at δ = 2.863: λ₁ = -3.2e-14 with the state's own m = 20, next 6.0e-7;
-#: a perturbation along it came back to the same energy, to 0.0, after 7 Newton iterations).
-#: Real instabilities near the onset are ~1e-7 and come in cos / sin pairs.
-NEUTRAL_EIGENVALUE = 1e-10
+class Bracketed(Exception):
+    """Raised from :class:`OnsetMonitor` (``stop=True``) to stop
+    :func:`~femshell.solve.path.indent` at the first unstable step."""
 
 
 class OnsetMonitor:
-    r"""``on_step`` callback for :func:`femshell.solve.path.indent`: stability at every converged step.
+    r"""``on_step`` callback for :func:`femshell.solve.path.indent`: stability at every
+    converged step.
 
     Adds the :data:`STABILITY_COLUMNS` to each step record (in place, so the records the path
     returns and passes on carry them), keeps the last two stable axisymmetric steps and the
-    first unstable one, and, with ``stop=True``, stops the path there.
+    first unstable one, and, with ``stop=True``, stops the path there (:class:`Bracketed`).
 
     A step is *unstable* when the reduced tangent has a negative eigenvalue, or when Newton has
     left the axisymmetric branch (``asymmetry > asymmetry_tol``): the continuation's damped
     Newton does so by itself once the axisymmetric state is a saddle and a step needs many
-    iterations (measured at tau = 60: the round-off wrinkle components grow by ~1/mu per
-    Levenberg--Marquardt iteration), and it then lands on a stable wrinkled state.
+    iterations, and it then lands on a stable wrinkled state.
 
     Parameters
     ----------
@@ -168,7 +185,7 @@ class OnsetMonitor:
         Equilibrium at ``δ = 0`` (the indenter's reference).
     kind, punch_radius
         Indenter, as in :func:`femshell.solve.path.indenter_dofs`.  Default point.
-    k : int, default 4
+    k : int, default ``options.eigenpairs``
         Lowest eigenpairs computed per step (``eigen=True``).
     eigen : bool, default True
         Compute the lowest eigenpairs (cost: a shift-invert Lanczos, roughly the price of one
@@ -179,9 +196,10 @@ class OnsetMonitor:
         Rings for the wave number (:func:`azimuthal_power`).
     stop : bool, default True
         Stop the path at the first unstable step.
-    asymmetry_tol : float, default :data:`ASYMMETRY_TOL`
+    asymmetry_tol : float, default ``options.asymmetry_tol``
     on_step : callable, optional
         Called after the stability check as ``on_step(record, x)`` (e.g. the runner's writer).
+    options : FollowOptions
 
     Attributes
     ----------
@@ -194,14 +212,16 @@ class OnsetMonitor:
     """
 
     def __init__(self, model, constraints, pressurized_state, kind="point", punch_radius=None,
-                 k=4, eigen=True, check_from=0.0, radii=None, stop=True,
-                 asymmetry_tol=ASYMMETRY_TOL, on_step=None):
-        self.model = model
-        self.constraints_at = _indenter_constraints(model, constraints, pressurized_state, kind,
-                                                    punch_radius)
-        self.k, self.eigen, self.check_from = int(k), bool(eigen), float(check_from)
+                 k=None, eigen=True, check_from=0.0, radii=None, stop=True,
+                 asymmetry_tol=None, on_step=None, options: FollowOptions = FOLLOW_DEFAULTS):
+        self.model, self.options = model, options
+        self.constraints_at = indenter_constraints(model, constraints, pressurized_state, kind,
+                                                   punch_radius)
+        self.k = int(options.eigenpairs if k is None else k)
+        self.eigen, self.check_from = bool(eigen), float(check_from)
         self.radii, self.stop, self.on_step = radii, bool(stop), on_step
-        self.asymmetry_tol = float(asymmetry_tol)
+        self.asymmetry_tol = float(options.asymmetry_tol if asymmetry_tol is None
+                                   else asymmetry_tol)
         self.records = []
         self.previous_stable = None
         self.stable = (0.0, np.asarray(pressurized_state, dtype=float))
@@ -210,16 +230,9 @@ class OnsetMonitor:
     def __call__(self, record, x):
         delta = float(record["delta"])
         if delta >= self.check_from:
-            rec, vals, modes = _stability(self.model, self.constraints_at(delta), x, self.k,
-                                          self.radii, self.eigen)
-            rec["branch"] = ("axisymmetric" if rec["asymmetry"] <= self.asymmetry_tol
-                             else "left axisymmetric")
-            record.update(rec)
-            log.info("stability: delta %.6g  negative %d  lowest %.3e (m = %d)  asymmetry "
-                     "%.1e  %.1f s", delta, rec["negative_eigenvalues"], rec["lowest_eigenvalue"],
-                     rec["lowest_wave_number"], rec["asymmetry"], rec["stability_wall_s"])
+            record.update(self._check(delta, x))
             if self.unstable is None:
-                if rec["negative_eigenvalues"] == 0 and rec["branch"] == "axisymmetric":
+                if record["negative_eigenvalues"] == 0 and record["branch"] == "axisymmetric":
                     self.previous_stable, self.stable = self.stable, (delta, x)
                 else:
                     self.unstable = (delta, x)
@@ -229,9 +242,19 @@ class OnsetMonitor:
         if self.on_step is not None:
             self.on_step(record, x)
         if self.stop and self.unstable is not None and self.unstable[0] == delta:
-            raise _Bracketed
+            raise Bracketed
 
-
+    def _check(self, delta, x):
+        """The stability columns of the step to ``delta`` with state ``x``, ``branch``
+        included."""
+        rec, _, _ = equilibrium_stability(self.model, self.constraints_at(delta), x, self.k,
+                                          self.radii, self.eigen, options=self.options)
+        rec["branch"] = ("axisymmetric" if rec["asymmetry"] <= self.asymmetry_tol
+                         else "left axisymmetric")
+        log.info("stability: delta %.6g  negative %d  lowest %.3e (m = %d)  asymmetry "
+                 "%.1e  %.1f s", delta, rec["negative_eigenvalues"], rec["lowest_eigenvalue"],
+                 rec["lowest_wave_number"], rec["asymmetry"], rec["stability_wall_s"])
+        return rec
 
 
 @dataclass
@@ -309,132 +332,78 @@ class OnsetNotFound(RuntimeError):
         self.steps = steps
 
 
-def locate_onset(model, constraints, pressurized_state, stable, unstable, previous=None,
-                 kind="point", punch_radius=None, tol=1e-4, k=4, radii=None,
-                 asymmetry_tol=ASYMMETRY_TOL, pair_tol=1e-7, newton_options=None):
-    r"""Bisect the depth between a stable axisymmetric equilibrium and an unstable state.
 
-    Parameters
-    ----------
-    model, constraints, pressurized_state, kind, punch_radius
-        As in :func:`find_onset`.
-    stable : tuple ``(delta, x)``
-        A stable axisymmetric equilibrium (``x`` shape (n_dofs,)).
-    unstable : tuple ``(delta, x)``
-        A deeper unstable one -- axisymmetric with a negative eigenvalue, or a state Newton
-        reached after leaving the branch (then only its depth is used).
-    previous : tuple ``(delta, x)``, optional
-        An axisymmetric equilibrium shallower than ``stable``: with it the predictor is the
-        secant through the two, when ``unstable`` is not axisymmetric.
-    tol : float, default 1e-4
-        Stop when ``bracket[1] - bracket[0] <= tol * bracket[1]``.
-    k : int, default 4
-        Eigenpairs computed at the end.
-    radii : array_like, optional
-        Rings for the wave number.
-    asymmetry_tol : float, default :data:`ASYMMETRY_TOL`
-    pair_tol : float, default 1e-7
-        Past ``tol``, the bisection goes on while the unstable end has more than one
-        ``cos / sin`` pair of negative eigenvalues (more than 2), down to a relative bracket
-        ``pair_tol``: the neutral curve ``δ_c(m)`` is so flat (1D: ``δ_c(17, 18, 19)`` within
-        7e-4 relative) that several ``m`` cross within ``tol``, and the first to cross is the
-        critical one.  ``pair_tol >= tol`` switches this off.
-    newton_options : dict, optional
-        For :func:`femshell.solve.newton.newton` (default ``rtol=1e-9``).
+def _bracket_predictor(d, lo, x_lo, previous, axi_hi):
+    """Axisymmetric predictor at the trial depth ``d`` from the bracket's states.
 
-    Returns
-    -------
-    Onset
-        ``steps`` holds the bisection points (``stage = "bisect"``).
+    Rule: the quadratic through ``previous``, ``(lo, x_lo)`` and the axisymmetric unstable end
+    ``axi_hi`` where all three exist, else the chord to ``axi_hi``, else the secant from
+    ``previous``, else ``x_lo``.  Why: the branch is smooth, and the quadratic is O(w³) from a
+    bracket of width w where the chord is O(w²), so Newton needs fewer iterations."""
+    if axi_hi is not None and previous is not None:
+        (p, x_p), h, x_h = previous, axi_hi[0], axi_hi[1]
+        return (x_p * ((d - lo) * (d - h) / ((p - lo) * (p - h)))
+                + x_lo * ((d - p) * (d - h) / ((lo - p) * (lo - h)))
+                + x_h * ((d - p) * (d - lo) / ((h - p) * (h - lo))))
+    if axi_hi is not None:
+        return x_lo + (axi_hi[1] - x_lo) * (d - lo) / (axi_hi[0] - lo)
+    if previous is not None:
+        return x_lo + (x_lo - previous[1]) * (d - lo) / (lo - previous[0])
+    return x_lo
 
-    Notes
-    -----
-    Each trial depth is solved from an axisymmetric predictor (interpolation between the
-    bracketing axisymmetric states, or the secant), so Newton takes a few iterations; a trial
-    is unstable if its tangent has a negative eigenvalue or Newton left the branch anyway.
-    The eigenpairs are computed once, at the end.
-    """
-    t0 = time.perf_counter()
-    (lo, x_lo), (hi, x_hi) = stable, unstable
-    if not lo < hi:
-        raise ValueError(f"stable depth {lo!r} must be below unstable depth {hi!r}")
-    if not tol > 0:
-        raise ValueError(f"tol={tol!r} must be positive (relative bracket width, e.g. 1e-4)")
-    at = _indenter_constraints(model, constraints, pressurized_state, kind, punch_radius)
-    options = dict(rtol=1e-9)
-    options.update(newton_options or {})
-    axi_hi = (hi, x_hi) if axisymmetry_defect(model, x_hi) <= asymmetry_tol else None
-    if previous is not None and not previous[0] < lo:
-        previous = None
-    departure = None
 
-    def predictor(d):
-        if axi_hi is not None and previous is not None:
-            # quadratic through three axisymmetric equilibria (the branch is smooth): O(w³)
-            # from a bracket of width w where the chord is O(w²) -- measured on the default
-            # scene: 12 Newton iterations over the 11 bisection points instead of 17 (the last
-            # three none: the predictor met rtol), the same bracket and m_c
-            (p, x_p), h, x_h = previous, axi_hi[0], axi_hi[1]
-            return (x_p * ((d - lo) * (d - h) / ((p - lo) * (p - h)))
-                    + x_lo * ((d - p) * (d - h) / ((lo - p) * (lo - h)))
-                    + x_h * ((d - p) * (d - lo) / ((h - p) * (h - lo))))
-        if axi_hi is not None:
-            return x_lo + (axi_hi[1] - x_lo) * (d - lo) / (axi_hi[0] - lo)
-        if previous is not None:
-            return x_lo + (x_lo - previous[1]) * (d - lo) / (lo - previous[0])
-        return x_lo
+def _bracket_open(lo, hi, negative_hi, tol, pair_tol):
+    """Whether to bisect on: the bracket is wider than ``tol`` (relative), or, down to
+    ``pair_tol``, its unstable end is not known to hold a single ``cos / sin`` pair
+    (``negative_hi`` None where that end left the branch)."""
+    if hi - lo > tol * hi:
+        return True
+    return (negative_hi is None or negative_hi > 2) and hi - lo > pair_tol * hi
 
-    steps = []
-    negative_hi = None                     # count at the unstable end, if axisymmetric
 
-    def bracketing():
-        if hi - lo > tol * hi:
-            return True
-        return (negative_hi is None or negative_hi > 2) and hi - lo > pair_tol * hi
+def _bisection_point(model, cons, delta, guess, newton_options, asymmetry_tol, options):
+    """``(x, iterations, residual)`` at one trial depth: plain Newton from ``guess``, damped
+    Newton as a fallback.  A damped Newton that failed after sliding off the branch counts as
+    solved: that it slid off is the answer (sliding off a saddle along soft modes is slow)."""
+    try:
+        return axisymmetric_newton(model, cons, guess, rtol=newton_options["rtol"],
+                                   options=options)
+    except NewtonFailure:
+        log.info("onset bisection: plain Newton failed at delta %.8g; damped Newton", delta)
+    try:
+        result = newton(EquilibriumProblem(model, cons), cons.restrict(guess), **newton_options)
+    except NewtonFailure as err:
+        x, iterations = cons.expand(err.state), len(err.history) - 1
+        if axisymmetry_defect(model, x) <= asymmetry_tol:
+            raise
+        return x, iterations, float(err.history[-1]["residual"])
+    return cons.expand(result.state), result.iterations, result.residual
 
-    while bracketing():
-        mid = 0.5 * (lo + hi)
-        cons = at(mid)
-        guess = predictor(mid)
-        result = None
-        try:
-            x, iterations, residual = axisymmetric_newton(model, cons, guess,
-                                                          rtol=options["rtol"])
-        except NewtonFailure:
-            log.info("onset bisection: plain Newton failed at delta %.8g; damped Newton", mid)
-            try:
-                result = newton(EquilibriumProblem(model, cons), cons.restrict(guess), **options)
-            except NewtonFailure as err:
-                # sliding off a saddle toward a wrinkled state can be slow (soft modes); that
-                # it slid off is the answer, if it did
-                x, iterations = cons.expand(err.state), len(err.history) - 1
-                if axisymmetry_defect(model, x) <= asymmetry_tol:
-                    raise
-                residual = float(err.history[-1]["residual"])
-            else:
-                x, iterations, residual = (cons.expand(result.state), result.iterations,
-                                           result.residual)
-        rec, _, _ = _stability(model, cons, x, k, radii, eigen=False)
-        left = rec["asymmetry"] > asymmetry_tol
-        rec = dict(stage="bisect", delta=mid,
-                   newton_iterations=iterations, residual=residual,
-                   branch="left axisymmetric" if left else "axisymmetric", **rec)
-        steps.append(rec)
-        log.info("onset bisection: delta %.8g  negative %d  newton %d  asymmetry %.1e",
-                 mid, rec["negative_eigenvalues"], rec["newton_iterations"], rec["asymmetry"])
-        if rec["negative_eigenvalues"] == 0 and not left:
-            previous, (lo, x_lo) = (lo, x_lo), (mid, x)
-        else:
-            hi = mid
-            if left:
-                departure, negative_hi = (mid, x - guess), None
-            else:
-                axi_hi, negative_hi = (mid, x), rec["negative_eigenvalues"]
+
+def _bisection_record(model, cons, delta, solved, k, radii, asymmetry_tol, options):
+    """The stability record (``stage = "bisect"``) of a solved trial depth, and whether its
+    state left the axisymmetric branch."""
+    x, iterations, residual = solved
+    rec, _, _ = equilibrium_stability(model, cons, x, k, radii, eigen=False, options=options)
+    left = rec["asymmetry"] > asymmetry_tol
+    rec = dict(stage="bisect", delta=delta,
+               newton_iterations=iterations, residual=residual,
+               branch="left axisymmetric" if left else "axisymmetric", **rec)
+    log.info("onset bisection: delta %.8g  negative %d  newton %d  asymmetry %.1e",
+             delta, rec["negative_eigenvalues"], rec["newton_iterations"], rec["asymmetry"])
+    return rec, left
+
+
+def _onset_of_bracket(model, at, bracket, axi_hi, departure, steps, k, radii, t0, options):
+    """The :class:`Onset` of the final bracket ``((lo, x_lo), hi)``: the eigenpairs of the
+    axisymmetric state at the unstable end if it was obtained, else at the stable end."""
+    (lo, x_lo), hi = bracket
     if axi_hi is not None and axi_hi[0] == hi:
         mode_delta, x_mode = axi_hi
     else:
         mode_delta, x_mode = lo, x_lo
-    rec, vals, modes = _stability(model, at(mode_delta), x_mode, k, radii, eigen=True)
+    rec, vals, modes = equilibrium_stability(model, at(mode_delta), x_mode, k, radii, eigen=True,
+                                             options=options)
     waves = np.array([wave_number(model, modes[:, j], radii) for j in range(modes.shape[1])])
     onset = Onset(delta_c=0.5 * (lo + hi), m_c=int(waves[0]), lowest_eigenvalue=float(vals[0]),
                   bracket=(lo, hi), mode=modes[:, 0], mode_delta=mode_delta, state=x_mode,
@@ -448,10 +417,91 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
     return onset
 
 
+def locate_onset(model, constraints, pressurized_state, stable, unstable, previous=None,
+                 kind="point", punch_radius=None, tol=1e-4, k=None, radii=None,
+                 asymmetry_tol=None, pair_tol=None, newton_options=None,
+                 options: FollowOptions = FOLLOW_DEFAULTS):
+    r"""Bisect the depth between a stable axisymmetric equilibrium and an unstable state.
+
+    Parameters
+    ----------
+    model, constraints, pressurized_state, kind, punch_radius
+        As in :func:`find_onset`.
+    stable : tuple ``(delta, x)``
+        A stable axisymmetric equilibrium (``x`` shape (n_dofs,)).
+    unstable : tuple ``(delta, x)``
+        A deeper unstable one -- axisymmetric with a negative eigenvalue, or a state Newton
+        reached after leaving the branch (then only its depth is used).
+    previous : tuple ``(delta, x)``, optional
+        An axisymmetric equilibrium shallower than ``stable``, for the predictor
+        (:func:`_bracket_predictor`).
+    tol : float, default 1e-4
+        Stop when ``bracket[1] - bracket[0] <= tol * bracket[1]``.
+    k : int, default ``options.eigenpairs``
+        Eigenpairs computed at the end.
+    radii : array_like, optional
+        Rings for the wave number.
+    asymmetry_tol : float, default ``options.asymmetry_tol``
+    pair_tol : float, default ``options.pair_tol``
+        Past ``tol``, the bisection goes on while the unstable end has more than one
+        ``cos / sin`` pair of negative eigenvalues (more than 2), down to a relative bracket
+        ``pair_tol``: the neutral curve ``δ_c(m)`` is so flat that several ``m`` cross within
+        ``tol``, and the first to cross is the critical one.  ``pair_tol >= tol`` switches
+        this off.
+    newton_options : dict, optional
+        For :func:`femshell.solve.newton.newton` (default ``rtol = options.rtol``).
+    options : FollowOptions
+
+    Returns
+    -------
+    Onset
+        ``steps`` holds the bisection points (``stage = "bisect"``).
+
+    Notes
+    -----
+    Each trial depth is solved from an axisymmetric predictor, so Newton takes a few
+    iterations; a trial is unstable if its tangent has a negative eigenvalue or Newton left the
+    branch anyway.  The eigenpairs are computed once, at the end.
+    """
+    t0 = time.perf_counter()
+    (lo, x_lo), (hi, x_hi) = stable, unstable
+    if not lo < hi:
+        raise ValueError(f"stable depth {lo!r} must be below unstable depth {hi!r}")
+    if not tol > 0:
+        raise ValueError(f"tol={tol!r} must be positive (relative bracket width, e.g. 1e-4)")
+    k = options.eigenpairs if k is None else k
+    asymmetry_tol = options.asymmetry_tol if asymmetry_tol is None else asymmetry_tol
+    pair_tol = options.pair_tol if pair_tol is None else pair_tol
+    at = indenter_constraints(model, constraints, pressurized_state, kind, punch_radius)
+    newton_kw = dict(rtol=options.rtol)
+    newton_kw.update(newton_options or {})
+    axi_hi = (hi, x_hi) if axisymmetry_defect(model, x_hi) <= asymmetry_tol else None
+    if previous is not None and not previous[0] < lo:
+        previous = None
+    departure, negative_hi, steps = None, None, []
+    while _bracket_open(lo, hi, negative_hi, tol, pair_tol):
+        mid = 0.5 * (lo + hi)
+        cons = at(mid)
+        guess = _bracket_predictor(mid, lo, x_lo, previous, axi_hi)
+        solved = _bisection_point(model, cons, mid, guess, newton_kw, asymmetry_tol, options)
+        rec, left = _bisection_record(model, cons, mid, solved, k, radii, asymmetry_tol, options)
+        steps.append(rec)
+        if rec["negative_eigenvalues"] == 0 and not left:
+            previous, (lo, x_lo) = (lo, x_lo), (mid, solved[0])
+        else:
+            hi = mid
+            if left:
+                departure, negative_hi = (mid, solved[0] - guess), None
+            else:
+                axi_hi, negative_hi = (mid, solved[0]), rec["negative_eigenvalues"]
+    return _onset_of_bracket(model, at, ((lo, x_lo), hi), axi_hi, departure, steps, k, radii,
+                             t0, options)
+
+
 def find_onset(model, constraints, pressurized_state, delta_max, kind="point", punch_radius=None,
-               tol=1e-4, k=4, eigen=True, check_from=0.0, radii=None, on_step=None,
-               asymmetry_tol=ASYMMETRY_TOL, pair_tol=1e-7, newton_options=None,
-               **indent_options):
+               tol=1e-4, k=None, eigen=True, check_from=0.0, radii=None, on_step=None,
+               asymmetry_tol=None, pair_tol=None, newton_options=None,
+               options: FollowOptions = FOLLOW_DEFAULTS, **indent_options):
     r"""Walk the axisymmetric path, check stability at every step, and bisect for ``δ_c``.
 
     Parameters
@@ -467,7 +517,7 @@ def find_onset(model, constraints, pressurized_state, delta_max, kind="point", p
         Indenter (default point).
     tol : float, default 1e-4
         Relative width of the final bracket (see ``pair_tol`` in :func:`locate_onset`).
-    pair_tol : float, default 1e-7
+    pair_tol : float, default ``options.pair_tol``
         Bisect on, past ``tol``, until a single ``cos / sin`` pair is unstable.
     k, eigen, check_from, radii, asymmetry_tol
         Stability checks along the path (:class:`OnsetMonitor`).
@@ -476,6 +526,7 @@ def find_onset(model, constraints, pressurized_state, delta_max, kind="point", p
         :data:`STABILITY_COLUMNS` and ``branch``).
     newton_options : dict, optional
         For Newton in the path and the bisection (e.g. ``rtol``).
+    options : FollowOptions
     **indent_options
         For :func:`femshell.solve.path.indent` (``initial_step``, ``max_step``, ``start``, ...).
 
@@ -495,11 +546,11 @@ def find_onset(model, constraints, pressurized_state, delta_max, kind="point", p
     newton_options = dict(newton_options or {})
     monitor = OnsetMonitor(model, constraints, pressurized_state, kind, punch_radius, k=k,
                            eigen=eigen, check_from=check_from, radii=radii, stop=True,
-                           asymmetry_tol=asymmetry_tol, on_step=on_step)
+                           asymmetry_tol=asymmetry_tol, on_step=on_step, options=options)
     try:
         indent(model, constraints, pressurized_state, [delta_max], kind=kind,
                punch_radius=punch_radius, on_step=monitor, **indent_options, **newton_options)
-    except _Bracketed:
+    except Bracketed:
         pass
     path_steps = [dict(r) for r in monitor.records]
     if monitor.unstable is None:
@@ -511,10 +562,9 @@ def find_onset(model, constraints, pressurized_state, delta_max, kind="point", p
             "radially: a coarse one smears the hoop compression and is too stable", path_steps)
     onset = locate_onset(model, constraints, pressurized_state, monitor.stable, monitor.unstable,
                          previous=monitor.previous_stable, kind=kind, punch_radius=punch_radius,
-                         tol=tol, k=k, radii=radii, asymmetry_tol=asymmetry_tol,
-                         pair_tol=pair_tol, newton_options=newton_options)
+                         tol=tol, k=monitor.k, radii=radii,
+                         asymmetry_tol=monitor.asymmetry_tol, pair_tol=pair_tol,
+                         newton_options=newton_options, options=options)
     onset.steps = path_steps + onset.steps
     onset.wall_s = time.perf_counter() - t0
     return onset
-
-

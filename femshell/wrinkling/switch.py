@@ -1,4 +1,9 @@
-"""Branch switching: from the axisymmetric saddle past the onset to the wrinkled branch."""
+"""Branch switching: from the axisymmetric saddle past the onset to the wrinkled branch.
+
+Rule: perturb the saddle by a reproducible imperfection (the critical mode or seeded noise) and
+let damped Newton slide down.  Why: its Levenberg--Marquardt shift keeps every step a descent
+step, so it leaves the saddle for the nearby wrinkled minimum instead of returning.
+"""
 
 from __future__ import annotations
 
@@ -8,15 +13,13 @@ import time
 import numpy as np
 
 from femshell.fem.model import EquilibriumProblem
+from femshell.options import FOLLOW_DEFAULTS, FollowOptions
 from femshell.solve.newton import newton
 from femshell.solve.stability import lowest_eigenpairs
 from femshell.wrinkling.diagnostics import wave_number
-from femshell.wrinkling.onset import _stability
+from femshell.wrinkling.onset import equilibrium_stability
 
 log = logging.getLogger(__name__)
-
-
-
 
 
 def imperfection(model, constraints, x, kind="mode", amplitude=1e-2, seed=0, mode=None,
@@ -62,22 +65,7 @@ def imperfection(model, constraints, x, kind="mode", amplitude=1e-2, seed=0, mod
     rng = np.random.default_rng(seed)
     record = dict(kind=kind, amplitude=float(amplitude), seed=int(seed))
     if kind == "mode":
-        if mode is None:
-            K = model.reduce_tangent(model.tangent(x), constraints)
-            vals, vecs = lowest_eigenpairs(K, k=4)
-            record["eigenvalue"] = float(vals[0])
-            dx = constraints.Z @ vecs[:, 0]
-            if abs(vals[1] - vals[0]) <= 1e-6 * abs(vals[0]):   # degenerate pair: a phase
-                phi = rng.uniform(0, 2 * np.pi)
-                dx = np.cos(phi) * dx + np.sin(phi) * (constraints.Z @ vecs[:, 1])
-                record["phase"] = float(phi)
-        else:
-            dx = np.asarray(mode, dtype=float).copy()
-            if dx.shape != (model.n_dofs,):
-                raise ValueError(f"mode has shape {dx.shape}, expected ({model.n_dofs},) (a "
-                                 "global vector, e.g. Onset.mode)")
-            dx = constraints.Z @ constraints.restrict(constraints.x_D + dx)   # admissible part
-            record["source"] = "given"
+        dx = _mode_perturbation(model, constraints, x, mode, rng, record)
     else:
         values = np.zeros(model.n_dofs)
         vertex = model.vertex_deflection_dofs(np.arange(model.mesh.p.shape[1]))
@@ -92,7 +80,31 @@ def imperfection(model, constraints, x, kind="mode", amplitude=1e-2, seed=0, mod
     return dx, record
 
 
-def wrinkle_amplitude(model, constraints, x, mode, problem=None, slaving=2.0):
+def _mode_perturbation(model, constraints, x, mode, rng, record):
+    """The unscaled perturbation of kind "mode": the admissible part of ``mode``, or the lowest
+    eigenvector at ``x`` -- a degenerate pair's two combined at a phase drawn from ``rng``
+    (recorded in ``record``: ``eigenvalue``, ``phase``, or ``source``)."""
+    if mode is None:
+        K = model.reduce_tangent(model.tangent(x), constraints)
+        vals, vecs = lowest_eigenpairs(K, k=4)
+        record["eigenvalue"] = float(vals[0])
+        dx = constraints.Z @ vecs[:, 0]
+        if abs(vals[1] - vals[0]) <= 1e-6 * abs(vals[0]):   # degenerate pair: a phase
+            phi = rng.uniform(0, 2 * np.pi)
+            dx = np.cos(phi) * dx + np.sin(phi) * (constraints.Z @ vecs[:, 1])
+            record["phase"] = float(phi)
+        return dx
+    dx = np.asarray(mode, dtype=float).copy()
+    if dx.shape != (model.n_dofs,):
+        raise ValueError(f"mode has shape {dx.shape}, expected ({model.n_dofs},) (a "
+                         "global vector, e.g. Onset.mode)")
+    dx = constraints.Z @ constraints.restrict(constraints.x_D + dx)   # admissible part
+    record["source"] = "given"
+    return dx
+
+
+def wrinkle_amplitude(model, constraints, x, mode, problem=None, slaving=None,
+                      options: FollowOptions = FOLLOW_DEFAULTS):
     r"""The wrinkle amplitude ``max |δW|`` to inject along ``mode`` just past the onset: the
     minimizer of the amplitude equation, times ``slaving``; None where it has no minimum.
 
@@ -101,13 +113,10 @@ def wrinkle_amplitude(model, constraints, x, mode, problem=None, slaving=2.0):
     pattern by ``π / m`` flips its sign), minimal at ``a* = (-α / 2β)^½``.  ``α = ½ φᵀ K φ`` is
     exact (the tangent at ``x``); ``β`` is fitted from the energy at ``a = 2 a*`` (twice, starting
     from ``a = 1e-2``), where the ``a⁶`` terms that spoil a fit at the usual ``1e-2 δ`` are small.
-    The frozen-mode ``β`` is too stiff: the axisymmetric state adjusts to ``O(a²)`` and softens
-    the quartic, so the equilibrium lies further out; ``slaving = 2`` covers a softening of up to
-    4x and starts Newton just above the minimum, where it converges fastest.  Measured on the
-    default scene at ``δ = 2.72607`` (``λ₁ = -1.9e-7``): ``a* = 3.7e-4``, the equilibrium
-    ``max |W - W_axi| = 6.0e-4``; damped Newton took 14 iterations from ``1e-2 δ = 0.027``
-    (the scene's ``amplitude``), 7 from ``a*`` and 4 from ``2 a*``, to the same state (energy
-    drop 1.3938e-9, m = 20).
+    Why ``slaving``: the frozen-mode ``β`` is too stiff -- the axisymmetric state adjusts to
+    ``O(a²)`` and softens the quartic, so the equilibrium lies further out; ``slaving = 2``
+    covers a softening of up to 4x and starts Newton just above the minimum, where it converges
+    fastest.
 
     Parameters
     ----------
@@ -118,13 +127,15 @@ def wrinkle_amplitude(model, constraints, x, mode, problem=None, slaving=2.0):
     mode : ndarray, shape (n_dofs,)
         The critical mode (global, e.g. :attr:`Onset.mode`).
     problem : femshell.fem.model.EquilibriumProblem, optional
-    slaving : float, default 2
+    slaving : float, default ``options.slaving``
+    options : FollowOptions
 
     Returns
     -------
     float or None
         ``slaving * a*`` in units of ``W``, or None if ``α >= 0`` or the fitted ``β <= 0``.
     """
+    slaving = options.slaving if slaving is None else slaving
     problem = problem or EquilibriumProblem(model, constraints)
     phi, _ = imperfection(model, constraints, x, "mode", 1.0, mode=mode)
     y, p = constraints.restrict(x), constraints.restrict(constraints.x_D + phi)
@@ -140,8 +151,8 @@ def wrinkle_amplitude(model, constraints, x, mode, problem=None, slaving=2.0):
     return float(slaving * np.sqrt(-alpha / (2.0 * beta)))
 
 
-def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1e-2, k=4,
-                  radii=None, **newton_options):
+def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1e-2, k=None,
+                  radii=None, options: FollowOptions = FOLLOW_DEFAULTS, **newton_options):
     r"""Leave the axisymmetric branch past ``δ_c``: perturb, then damped Newton to equilibrium.
 
     Parameters
@@ -156,13 +167,15 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
         imperfection with this seed; ``"mode"``: the lowest eigenmode at ``x_axisym``.
     amplitude : float, default 1e-2
         ``max |δW|`` of the imperfection (units of ``W``; ``1e-2 δ`` is a good choice).
-    k : int, default 4
+    k : int, default ``options.eigenpairs``
         Eigenpairs for the stability check of the result.
     radii : array_like, optional
         Rings for wave numbers.
+    options : FollowOptions
     **newton_options
-        For :func:`femshell.solve.newton.newton` (default ``rtol=1e-9, max_iter=200``: near onset
-        the wrinkled state has soft modes and damped Newton takes tens of iterations).
+        For :func:`femshell.solve.newton.newton` (default ``rtol = options.rtol``, ``max_iter =
+        options.switch_max_iter``: near onset the wrinkled state has soft modes and damped
+        Newton takes tens of iterations).
 
     Returns
     -------
@@ -174,8 +187,8 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
         wrinkled, > 0 when wrinkling lowers the energy), ``negative_eigenvalues``,
         ``lowest_eigenvalue``, ``minimum`` (no negative eigenvalue: a stable wrinkled state),
         ``wave_number`` (of ``W - W_axisym``), ``wrinkle_amplitude`` (``max |W - W_axisym|``),
-        ``asymmetry`` (:func:`axisymmetry_defect`), ``wrinkled`` (``asymmetry > 1e-6``: the
-        solution left the axisymmetric branch), ``wall_s``.
+        ``asymmetry`` (:func:`axisymmetry_defect`), ``wrinkled`` (``asymmetry >
+        options.wrinkled_asymmetry``: the solution left the axisymmetric branch), ``wall_s``.
 
     Raises
     ------
@@ -183,27 +196,46 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
         If Newton does not converge from the perturbed state.
     """
     t0 = time.perf_counter()
+    k = options.eigenpairs if k is None else k
     x_axisym = np.asarray(x_axisym, dtype=float)
+    dx, rec = _switch_imperfection(model, constraints, x_axisym, mode_or_seed, amplitude, radii)
+    newton_kw = dict(rtol=options.rtol, max_iter=options.switch_max_iter)
+    newton_kw.update(newton_options)
+    problem = EquilibriumProblem(model, constraints)
+    e_axi = problem.energy(constraints.restrict(x_axisym))
+    result = newton(problem, constraints.restrict(x_axisym + dx), **newton_kw)
+    x = constraints.expand(result.state)
+    stab, _, _ = equilibrium_stability(model, constraints, x, k, radii, eigen=True,
+                                       options=options)
+    info = _switch_info(model, x, x_axisym, rec, result, e_axi, stab, radii)
+    info["wrinkled"] = info["asymmetry"] > options.wrinkled_asymmetry
+    info["wall_s"] = time.perf_counter() - t0
+    log.info("switch_branch: %s  newton %d  energy drop %.3e  m = %d  negative %d  asymmetry "
+             "%.1e  %.1f s", rec, result.iterations, info["energy_drop"], info["wave_number"],
+             info["negative_eigenvalues"], info["asymmetry"], info["wall_s"])
+    return x, info
+
+
+def _switch_imperfection(model, constraints, x_axisym, mode_or_seed, amplitude, radii):
+    """The :func:`imperfection` ``(dx, record)`` that ``mode_or_seed`` of
+    :func:`switch_branch` names: the lowest mode, a seeded noise, or a given mode."""
     if isinstance(mode_or_seed, str):
         if mode_or_seed != "mode":
             raise ValueError(f"mode_or_seed={mode_or_seed!r}: pass 'mode', a mode vector or an "
                              "int seed")
-        dx, rec = imperfection(model, constraints, x_axisym, "mode", amplitude, radii=radii)
-    elif np.ndim(mode_or_seed) == 0:
-        dx, rec = imperfection(model, constraints, x_axisym, "random", amplitude,
-                               seed=int(mode_or_seed), radii=radii)
-    else:
-        dx, rec = imperfection(model, constraints, x_axisym, "mode", amplitude,
-                               mode=mode_or_seed, radii=radii)
-    options = dict(rtol=1e-9, max_iter=200)
-    options.update(newton_options)
-    problem = EquilibriumProblem(model, constraints)
-    e_axi = problem.energy(constraints.restrict(x_axisym))
-    result = newton(problem, constraints.restrict(x_axisym + dx), **options)
-    x = constraints.expand(result.state)
-    stab, _, _ = _stability(model, constraints, x, k, radii, eigen=True)
+        return imperfection(model, constraints, x_axisym, "mode", amplitude, radii=radii)
+    if np.ndim(mode_or_seed) == 0:
+        return imperfection(model, constraints, x_axisym, "random", amplitude,
+                            seed=int(mode_or_seed), radii=radii)
+    return imperfection(model, constraints, x_axisym, "mode", amplitude, mode=mode_or_seed,
+                        radii=radii)
+
+
+def _switch_info(model, x, x_axisym, rec, result, e_axi, stab, radii):
+    """:func:`switch_branch`'s ``info`` (without ``wrinkled``): the energies, the stability of
+    the result and the wrinkles ``W - W_axisym``."""
     dw = x - x_axisym
-    info = dict(imperfection=rec, newton_iterations=result.iterations, residual=result.residual,
+    return dict(imperfection=rec, newton_iterations=result.iterations, residual=result.residual,
                 energy_axisymmetric=float(e_axi), energy=float(result.energy),
                 energy_drop=float(e_axi - result.energy),
                 negative_eigenvalues=stab["negative_eigenvalues"],
@@ -212,11 +244,3 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
                 wave_number=wave_number(model, dw, radii),
                 wrinkle_amplitude=float(np.max(np.abs(model.nodal_deflection(dw)))),
                 asymmetry=stab["asymmetry"], wall_s=0.0)
-    info["wrinkled"] = info["asymmetry"] > 1e-6
-    info["wall_s"] = time.perf_counter() - t0
-    log.info("switch_branch: %s  newton %d  energy drop %.3e  m = %d  negative %d  asymmetry "
-             "%.1e  %.1f s", rec, result.iterations, info["energy_drop"], info["wave_number"],
-             info["negative_eigenvalues"], info["asymmetry"], info["wall_s"])
-    return x, info
-
-
