@@ -251,6 +251,7 @@ def _follower(scene, run, model, constraints, x_p, rows):
     resume."""
     if not scene.wrinkling.follow:
         return None
+    from femshell.options import FollowOptions
     from femshell.wrinkling import BranchFollower
 
     w = scene.wrinkling
@@ -268,12 +269,16 @@ def _follower(scene, run, model, constraints, x_p, rows):
                                      onset_tol=w.onset_tol, imperfection=w.imperfection,
                                      amplitude=w.amplitude, seed=w.seed,
                                      max_kicks=w.max_kicks))
+    options = FollowOptions(onset_tol=w.onset_tol, max_kicks=w.max_kicks,
+                            slide_max_iterations=w.slide_max_iterations,
+                            asymmetry_tol=w.asymmetry_tol, neutral_eigenvalue=w.neutral_eigenvalue,
+                            pair_tol=w.pair_tol)
     return BranchFollower(model, constraints, x_p, kind=scene.indenter.kind,
                           punch_radius=scene.indenter.radius or None,
                           imperfection=w.imperfection, amplitude=w.amplitude, seed=w.seed,
-                          locate=w.locate_onset, tol=w.onset_tol, max_kicks=w.max_kicks,
-                          eigen=scene.outputs.stability, onset=run.summary.get("onset"),
-                          newton_options=_newton_options(scene), **state)
+                          locate=w.locate_onset, eigen=scene.outputs.stability,
+                          onset=run.summary.get("onset"), newton_options=_newton_options(scene),
+                          options=options, **state)
 
 
 class StepOutputs:

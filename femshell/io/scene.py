@@ -163,6 +163,10 @@ class Wrinkling:
     amplitude: float = 1e-2
     seed: int = 0
     max_kicks: int = 3
+    slide_max_iterations: int = 300
+    asymmetry_tol: float = 1e-8
+    neutral_eigenvalue: float = 1e-10
+    pair_tol: float = 1e-7
 
 
 @dataclass(frozen=True)
@@ -301,6 +305,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     "degenerate mode pair, or the noise)", lo=0, hi=2**31 - 1),
         "max_kicks": Key("int", "-", 3, "[0, 20]", "perturbations per step before a saddle is "
                          "accepted (and reported as such)", lo=0, hi=20),
+        "slide_max_iterations": Key("int", "-", 300, "[1, 100000]", "damped-Newton iterations a "
+                                    "slide off a saddle (a kick's, or a step's retry) may take "
+                                    "in all, in chunks that go on while the energy falls",
+                                    lo=1, hi=100000),
+        "asymmetry_tol": Key("float", "-", 1e-8, "[1e-14, 1e-2]", "asymmetry (max |W - W_mean| / "
+                             "max |W| over the mesh's rotations) above which a state has left "
+                             "the axisymmetric branch", lo=1e-14, hi=1e-2),
+        "neutral_eigenvalue": Key("float", "-", 1e-10, "(0, 1e-4]", "|lowest eigenvalue| (Jacobi "
+                                  "metric) below which a wrinkled state's single negative "
+                                  "eigenvalue is the pattern's neutral rotation: no kick",
+                                  lo=0, hi=1e-4, lo_open=True),
+        "pair_tol": Key("float", "-", 1e-7, "[1e-12, 0.1]", "relative onset bracket down to "
+                        "which the bisection goes on while more than one cos / sin pair is "
+                        "unstable (the first m to cross is the critical one)", lo=1e-12, hi=0.1),
     },
 }
 
