@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 
 class OptionsError(ValueError):
     """An option out of its range; the message names the field, the value and the fix."""
@@ -25,14 +27,161 @@ def _require(ok: bool, owner: str, name: str, value, rule: str) -> None:
         raise OptionsError(f"{owner}.{name} = {value!r}: must be {rule}")
 
 
+_EPS = float(np.finfo(float).eps)
+
+
 # --------------------------------------------------------------------------------------------
 # Newton
 # --------------------------------------------------------------------------------------------
+
+#: the shift rules :func:`femshell.solve.newton.newton` knows (see ``NewtonOptions.shift_rule``)
+SHIFT_RULES = ("decade", "ser")
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    """Damped, Levenberg–Marquardt-shifted Newton and its stopping rules
+    (:func:`femshell.solve.newton.newton`; the rules in ``docs/method.md``, "Newton").
+
+    Residuals are scaled, ``r = ‖R‖ / R_ref``; shifts ``μ`` are relative to ``diag |K|``;
+    energies are in the model's energy unit.
+    """
+
+    # converged at r <= rtol: the tolerance a step is solved to
+    rtol: float = 1e-9
+    # stagnation: a full unshifted step below stol (1 + |y|_inf) is round-off, not progress
+    stol: float = 1e-12
+    # r accepted where a step stagnates at round-off (the energy cannot see further progress)
+    rtol_stagnation: float = 1e-6
+    # iterations before NewtonFailure: a non-equilibrium is never returned silently
+    max_iter: int = 50
+    # iterations after which the neutral-mode stop may end a step (a glide: only a wrinkle
+    # pattern's rotation left to move along); below it a step converges by the other rules
+    neutral_stop_after: int = 10
+    # the neutral-mode stop is tried from r <= this x rtol_stagnation (its step may land below)
+    neutral_try_above: float = 10.0
+    # the step without the neutral mode must lower r by this factor (it moves little)
+    neutral_step_gain: float = 0.5
+    # energy round-off in machine epsilons (times max(1, |E|)): changes below it are flat
+    round_off_eps: float = 1e3
+    # an unshifted step whose model gain is below round-off and whose energy change is within
+    # this x round-off is evaluation noise: the line search goes by the residual
+    noise_ceiling: float = 100.0
+    # damped steps in a row that gain less than round-off before the energy-stagnation stop
+    flat_steps_stop: int = 3
+    # first nonzero LM shift, raised until the shifted tangent is positive definite
+    mu0: float = 1e-4
+    # a shift lowered below this becomes 0 (plain Newton: quadratic convergence)
+    mu_min: float = 1e-8
+    # beyond this shift Newton fails: the tangent is not positive definite at any shift
+    mu_max: float = 1e8
+    # factor the shift is raised by until positive definite, and the most the SER rule raises it
+    shift_raise: float = 10.0
+    # factor the decade rule lowers the shift by after an accepted step
+    shift_lower: float = 10.0
+    # how the shift falls after an accepted step: "decade" or "ser" (switched evolution
+    # relaxation, by the residual ratio); None: $FEMSHELL_SHIFT_RULE, else "decade"
+    shift_rule: str | None = None
+    # Armijo sufficient-decrease constant of the backtracking line search
+    armijo: float = 1e-4
+    # smallest line-search step before giving up (or stopping on energy stagnation)
+    min_alpha: float = 2.0 ** -20
+    # reuse the last unshifted factorization as a GMRES preconditioner (inexact Newton);
+    # None: $FEMSHELL_REUSE == "1"
+    reuse: bool | None = None
+    # forcing term of a reused-factor (GMRES) step
+    krylov_rtol: float = 1e-6
+    # GMRES iterations a reused factorization may take before it is refactorized
+    max_krylov: int = 3
+    # a GMRES step whose true residual exceeds this x its forcing term is refused
+    krylov_check: float = 10.0
+
+    def __post_init__(self):
+        own = "NewtonOptions"
+        for name in ("rtol", "stol", "rtol_stagnation", "round_off_eps", "mu0", "mu_min",
+                     "mu_max", "min_alpha", "krylov_rtol"):
+            _require(getattr(self, name) > 0, own, name, getattr(self, name), "> 0")
+        _require(self.max_iter >= 0, own, "max_iter", self.max_iter, ">= 0")
+        _require(self.neutral_stop_after >= 0, own, "neutral_stop_after",
+                 self.neutral_stop_after, ">= 0")
+        for name in ("neutral_try_above", "noise_ceiling", "krylov_check"):
+            _require(getattr(self, name) >= 1, own, name, getattr(self, name), ">= 1")
+        _require(0 < self.neutral_step_gain <= 1, own, "neutral_step_gain",
+                 self.neutral_step_gain, "in (0, 1]")
+        _require(self.flat_steps_stop >= 1, own, "flat_steps_stop", self.flat_steps_stop, ">= 1")
+        _require(self.mu_min <= self.mu0 <= self.mu_max, own, "mu0", self.mu0,
+                 f"in [mu_min, mu_max] = [{self.mu_min:g}, {self.mu_max:g}]")
+        for name in ("shift_raise", "shift_lower"):
+            _require(getattr(self, name) > 1, own, name, getattr(self, name), "> 1")
+        _require(self.shift_rule is None or self.shift_rule in SHIFT_RULES, own, "shift_rule",
+                 self.shift_rule, "None or one of " + ", ".join(map(repr, SHIFT_RULES)))
+        _require(0 < self.armijo < 1, own, "armijo", self.armijo, "in (0, 1)")
+        _require(self.min_alpha < 1, own, "min_alpha", self.min_alpha, "< 1")
+        _require(self.max_krylov >= 1, own, "max_krylov", self.max_krylov, ">= 1")
+
+    @property
+    def energy_round_off(self) -> float:
+        """Relative energy round-off ``round_off_eps * eps`` (times ``max(1, |E|)``)."""
+        return self.round_off_eps * _EPS
 
 
 # --------------------------------------------------------------------------------------------
 # Step control
 # --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StepControl:
+    """The indentation step length (:func:`femshell.solve.path.indent`,
+    :func:`femshell.solve.path.next_step`): lengths in ``δ`` (``δ_dim R / l_p²``), costs in
+    Newton iterations (a step stopped on round-off stagnation counts its settled ones)."""
+
+    # first indentation step
+    initial_step: float = 0.25
+    # below this the path stops with PathFailure: the step length cannot rescue it
+    min_step: float = 1e-4
+    # the largest step a fast convergence may grow to
+    max_step: float = 1.0
+    # a step that cost at most this many iterations is followed by a longer one (on the
+    # wrinkled branch short steps still cost ~5: 4 keeps them short after a pattern change)
+    fast_iterations: int = 4
+    # a step that cost more than this many iterations is followed by a shorter one
+    slow_iterations: int = 10
+    # the next step after a fast one: this x the step taken (capped by max_step)
+    growth: float = 1.5
+    # the next step after a slow one: this x the step taken
+    shrink: float = 0.7
+    # a failed attempt is retried with this x its step
+    failure_cut: float = 0.5
+    # a step that would leave less than this x step before a target goes to the target
+    sliver: float = 0.5
+    # with a follower, a step's first attempt stops after this many iterations (a step not
+    # converged by 40 did not by 100 either); its retries get max_iter
+    first_attempt_max_iter: int = 40
+    # after a branch switch the step is this x the depth the follower went back ...
+    switch_fraction: float = 0.25
+    # ... at least this x initial_step (and at most initial_step): short steps while the
+    # wrinkles grow from ~0
+    switch_floor: float = 0.1
+
+    def __post_init__(self):
+        own = "StepControl"
+        for name in ("initial_step", "min_step", "max_step"):
+            _require(getattr(self, name) > 0, own, name, getattr(self, name), "> 0")
+        _require(self.min_step <= self.initial_step, own, "min_step", self.min_step,
+                 f"<= initial_step = {self.initial_step!r}")
+        _require(self.min_step <= self.max_step, own, "min_step", self.min_step,
+                 f"<= max_step = {self.max_step!r}")
+        _require(self.fast_iterations >= 0, own, "fast_iterations", self.fast_iterations, ">= 0")
+        _require(self.slow_iterations >= self.fast_iterations, own, "slow_iterations",
+                 self.slow_iterations, f">= fast_iterations = {self.fast_iterations}")
+        _require(self.growth >= 1, own, "growth", self.growth, ">= 1")
+        for name in ("shrink", "failure_cut", "sliver", "switch_fraction", "switch_floor"):
+            value = getattr(self, name)
+            _require(0 < value <= 1 if name == "shrink" else 0 < value < 1, own, name, value,
+                     "in (0, 1]" if name == "shrink" else "in (0, 1)")
+        _require(self.first_attempt_max_iter >= 1, own, "first_attempt_max_iter",
+                 self.first_attempt_max_iter, ">= 1")
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """One scene, start to finish: mesh -> model -> pressurize -> indent -> outputs.
 
-A scene runs only the stages it asks for (DESIGN.md, "data flow"): a pressurize-only scene stops
-after inflation; VTK files, wrinkle counts and pictures are computed only when ``[outputs]`` asks.
+A scene runs only the stages it asks for (``docs/method.md``, "data flow"): a pressurize-only
+scene stops after inflation; VTK files, wrinkle counts and pictures are computed only when
+``[outputs]`` asks.
 Every converged step is on disk as soon as it is computed (:class:`femshell.io.rundir.RunDir`), and
 ``resume=True`` continues from the last one.
 """
@@ -20,7 +21,7 @@ from femshell import __version__
 from femshell.io.rundir import RunDir
 from femshell.io.scene import Scene, resolved_m_max
 
-__all__ = ["run_scene", "mesh_recipe", "build_model"]
+__all__ = ["build_model", "mesh_recipe", "run_scene", "step_control"]
 
 log = logging.getLogger(__name__)
 
@@ -69,7 +70,22 @@ def build_model(scene: Scene):
 
 
 def _newton_options(scene: Scene) -> dict:
-    return dict(rtol=scene.solver.tol, max_iter=scene.solver.max_iter)
+    """The scene's :class:`femshell.options.NewtonOptions` fields, as keywords for the solvers."""
+    solver = scene.solver
+    return dict(rtol=solver.tol, max_iter=solver.max_iter,
+                rtol_stagnation=solver.rtol_stagnation)
+
+
+def step_control(scene: Scene):
+    """The scene's :class:`femshell.options.StepControl` (``[solver]``'s step keys)."""
+    from femshell.options import StepControl
+
+    solver = scene.solver
+    return StepControl(initial_step=solver.initial_step, min_step=solver.min_step,
+                       max_step=solver.max_step, fast_iterations=solver.fast_iterations,
+                       slow_iterations=solver.slow_iterations, growth=solver.step_growth,
+                       shrink=solver.step_shrink,
+                       first_attempt_max_iter=solver.first_attempt_max_iter)
 
 
 def _machine() -> dict:
@@ -211,9 +227,9 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
     pending = run.load_pending()
     if pending is not None:   # work since the last converged step: failed attempts, a slide
         here = start["delta"] if start is not None else 0.0
-        if pending.get("delta") != here:
+        if pending.delta != here:
             log.warning("resume: states/pending.npz is from delta = %s, not the last converged "
-                        "step's %g: ignored", pending.get("delta"), here)
+                        "step's %g: ignored", pending.delta, here)
         else:
             start = start or dict(delta=0.0, state=x_p, step=scene.solver.initial_step)
             start["pending"] = pending
@@ -236,8 +252,7 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
             outputs.saved_step(record, x)
 
     indent(model, constraints, x_p, scene.indenter.depths, kind=scene.indenter.kind,
-           punch_radius=scene.indenter.radius or None, initial_step=scene.solver.initial_step,
-           min_step=scene.solver.min_step, max_step=scene.solver.max_step, start=start,
+           punch_radius=scene.indenter.radius or None, control=step_control(scene), start=start,
            on_step=on_step, follower=follower, on_pending=run.save_pending,
            **_newton_options(scene))
     timings["indent_s"] = timings.get("indent_s", 0.0) + time.perf_counter() - t0

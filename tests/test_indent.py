@@ -46,7 +46,9 @@ def test_depths_landed_exactly_and_records_complete():
     x = saved[-1][1]
     assert x[dofs] == pytest.approx(x_p[dofs] - 1.0, abs=1e-14)
     assert set(seen[0]) >= {"stage", "delta", "force", "energy", "newton_iterations", "residual",
-                            "wall_s", "next_step"}
+                            "wall_s", "next_step", "stop_reason"}
+    # the Newton rule that ended each step: these small steps all converge to rtol
+    assert {r["stop_reason"] for r in seen} == {"converged"}
 
 
 def test_flat_punch_keeps_pressurized_shape():

@@ -43,6 +43,7 @@ def test_newton_converges_quadratically(cap_problem, caplog):
         result = newton(problem, y0, rtol=1e-12)
     r = np.array([h["residual"] for h in result.history])
     assert result.residual <= 1e-12 and result.iterations <= 8
+    assert result.stop_reason == "converged"
     # Quadratic convergence: r_{k+1} <= C r_k^2 once in the basin (measured C <= 2.6)
     basin = (r[:-1] < 1e-2) & (r[1:] > 1e-14)
     assert basin.sum() >= 2
@@ -62,6 +63,7 @@ def test_newton_failure_carries_state(cap_problem):
     failure = info.value
     assert failure.state.shape == y0.shape and np.any(failure.state != 0)
     assert len(failure.history) == 2 and failure.history[-1]["residual"] > 1e-9
+    assert failure.reason == "max-iter"
 
 
 def test_newton_regularizes_indefinite_tangent():
@@ -100,9 +102,9 @@ def test_raised_shifts_reuse_one_symbolic_analysis():
 
 def test_newton_rejects_bad_options(cap_problem):
     problem, y0 = cap_problem
-    with pytest.raises(ValueError, match="max_iter=-1"):
+    with pytest.raises(ValueError, match="max_iter = -1"):
         newton(problem, y0, max_iter=-1)
-    with pytest.raises(ValueError, match="shift_rule='tenfold'"):
+    with pytest.raises(ValueError, match="shift_rule = 'tenfold'"):
         newton(problem, y0, shift_rule="tenfold")
 
 
@@ -229,7 +231,7 @@ def test_newton_stops_at_energy_round_off_stagnation():
     ``rtol_stagnation``, instead of crawling on (``max_iter = 1`` would otherwise fail)."""
     problem = FlatOvershoot()
     result = newton(problem, np.array([3.0]), rtol=1e-14, rtol_stagnation=1e-6, max_iter=1)
-    assert result.iterations == 1
+    assert result.iterations == 1 and result.stop_reason == "energy-decrement"
     assert result.history[-1]["step"] == 0.125
     assert result.residual == pytest.approx(1e-12 * 0.75 / np.sqrt(1.5625), rel=1e-6)
     assert 1e-14 < result.residual <= 1e-6
@@ -277,7 +279,7 @@ def test_newton_stops_when_only_a_nearly_neutral_mode_is_left_to_move(monkeypatc
     result = newton(problem, y0, rtol=1e-16, max_iter=5, neutral_stop_after=after)
     u, w = problem.R @ result.state
     # three Newton iterations, then the step without the w mode (u stays at 1, w unmoved)
-    assert result.iterations == 4
+    assert result.iterations == 4 and result.stop_reason == "neutral-mode"
     assert all(h["step"] == 1.0 and h["shift"] == 0.0 for h in result.history[1:])
     assert w == pytest.approx((2 / 3) ** 3, rel=1e-6) and u == pytest.approx(1.0, abs=1e-12)
     assert result.residual == pytest.approx(A * w ** 3, rel=1e-6)
@@ -313,7 +315,7 @@ def test_newton_takes_the_step_without_the_neutral_mode_where_it_lands_on_an_equ
     y0 = problem.R @ np.array([1.0 - 5e-9, 0.9])
     result = newton(problem, y0, rtol=1e-16, max_iter=5, neutral_stop_after=0)
     u, w = problem.R @ result.state
-    assert result.iterations == 1
+    assert result.iterations == 1 and result.stop_reason == "neutral-mode"
     assert u == pytest.approx(1.0, abs=1e-14) and w == pytest.approx(0.9, rel=1e-9)
     assert result.residual == pytest.approx(A * 0.9 ** 3, rel=1e-6)
     with pytest.raises(NewtonFailure):           # without the rule: w crawls (2/3 per step)
@@ -339,18 +341,16 @@ class NoisyBowl:
         return sp.identity(y.size, format="csr")
 
 
-def test_newton_goes_by_the_residual_where_the_energy_change_is_round_off_noise(monkeypatch):
+def test_newton_goes_by_the_residual_where_the_energy_change_is_round_off_noise():
     # From a scaled residual of 1e-5 the full Newton step lands on the minimum; the quadratic
     # model's decrease (5e-11) is below the energy's round-off, but the energy evaluates 5e-9
-    # higher there.  With femshell.solve.newton.NOISE_CEILING the step counts as flat and is taken on
+    # higher there.  With NewtonOptions.noise_ceiling (100) the step counts as flat and is taken on
     # the residual (one iteration); taking the noise for a real increase, the line search
     # halves the step (to a residual of 5e-6, just outside the noise), crawls, and finds no step
     # it can take above rtol_stagnation: a failure (measured: a 40-iteration crawl).
-    from femshell.solve import newton as newton_module
-
     y0 = 1.0 + np.array([6e-6, -8e-6])            # |R| = 1e-5
     result = newton(NoisyBowl(), y0, rtol=1e-9)
     assert result.iterations == 1 and result.residual <= 1e-15
-    monkeypatch.setattr(newton_module, "NOISE_CEILING", 1.0)
-    with pytest.raises(NewtonFailure, match="line search failed"):
-        newton(NoisyBowl(), y0, rtol=1e-9, max_iter=40)
+    with pytest.raises(NewtonFailure, match="line search failed") as info:
+        newton(NoisyBowl(), y0, rtol=1e-9, max_iter=40, noise_ceiling=1.0)
+    assert info.value.reason == "line-search"

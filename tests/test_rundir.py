@@ -1,12 +1,14 @@
 """Output folder: atomic files, refusal to mix runs, resume bookkeeping."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
 
-from femshell.io.rundir import RunDir, RunDirError
+from femshell.io.rundir import RunDir, RunDirError, read_pending
 from femshell.io.scene import parse_scene
+from femshell.solve.pending import PendingAttempt
 
 
 def scene(tau=188.0):
@@ -33,6 +35,19 @@ def test_refuses_other_scene_unless_asked(tmp_path):
     RunDir(tmp_path / "out", scene(944.0), overwrite=True)  # allowed when asked
 
 
+def test_a_run_folder_from_before_a_key_existed_resumes(tmp_path):
+    # scene.toml written before [solver] rtol_stagnation existed: the same scene, at its default
+    RunDir(tmp_path / "out", scene())
+    path = tmp_path / "out" / "scene.toml"
+    text = path.read_text()
+    assert "rtol_stagnation = 1e-06\n" in text
+    path.write_text(text.replace("rtol_stagnation = 1e-06\n", ""))
+    RunDir(tmp_path / "out", scene(), resume=True)
+    path.write_text(text.replace("rtol_stagnation = 1e-06\n", "rtol_stagnation = 1e-07\n"))
+    with pytest.raises(RunDirError, match="differs"):
+        RunDir(tmp_path / "out", scene(), resume=True)
+
+
 def test_resume_reads_rows(tmp_path):
     run = RunDir(tmp_path / "out", scene())
     run.add_step({"stage": "pressurize", "load": 1.0}, state=np.ones(3))
@@ -52,18 +67,26 @@ def test_pending_work_round_trips_and_a_converged_step_clears_it(tmp_path):
     # on_pending record), exact floats and the optional state; the next step replaces it.
     run = RunDir(tmp_path / "out", scene())
     assert run.load_pending() is None
-    run.save_pending(dict(delta=0.1, step=0.025, retry=False, state=None, failed_attempts=1,
-                          failed_wall_s=3.5))
-    assert RunDir(tmp_path / "out", scene(), resume=True).load_pending() == dict(
-        delta=0.1, step=0.025, retry=False, state=None, step_state=None, kept_state=None,
-        failed_attempts=1, failed_wall_s=3.5)
+    run.save_pending(PendingAttempt(delta=0.1, step=0.025, retry=False, state=None,
+                                    failed_attempts=1, failed_wall_s=3.5))
+    got = RunDir(tmp_path / "out", scene(), resume=True).load_pending()
+    assert isinstance(got, PendingAttempt)
+    assert got.numbers() == dict(delta=0.1, step=0.025, retry=False, failed_attempts=1,
+                                 failed_wall_s=3.5)
+    assert got.state is None and got.step_state is None and got.kept_state is None
+    # the file holds the same JSON record as the dict of string keys it replaces
+    with np.load(tmp_path / "out" / "states" / "pending.npz") as data:
+        assert data.files == ["record"]
+        assert json.loads(str(data["record"])) == dict(delta=0.1, step=0.025, retry=False,
+                                                       failed_attempts=1, failed_wall_s=3.5)
     x = np.array([0.1, 1.0 / 3.0, -2.0])
     run.save_pending(dict(delta=0.1, step=0.025, retry=True, target=0.125, state=x, done=100,
                           start_energy=-5.21542306552, attempt_s=1.0, failed_attempts=1,
                           failed_wall_s=3.5))
     got = run.load_pending()
-    np.testing.assert_array_equal(got.pop("state"), x)
+    np.testing.assert_array_equal(got.state, x)
     assert got["target"] == 0.125 and got["done"] == 100 and got["start_energy"] == -5.21542306552
+    assert got.get("escape") is None and got.get("missing", 7) == 7
     # a saddle's escape: the converged step's state, the kick's saddle, the nested record
     run.save_pending(dict(delta=0.1, step=0.025, retry=False, target=0.125, state=x,
                           step_state=2 * x, kept_state=None, attempt_s=9.0, failed_attempts=0,
@@ -73,14 +96,17 @@ def test_pending_work_round_trips_and_a_converged_step_clears_it(tmp_path):
                                                          newton=dict(iterations=7,
                                                                      residual=2e-11))))
     got = run.load_pending()
-    np.testing.assert_array_equal(got.pop("step_state"), 2 * x)
-    assert got.pop("kept_state") is None
-    assert got["escape"]["imperfection"] == dict(kind="random", wave_number=41)
-    assert got["escape"]["newton"] == dict(iterations=7, residual=2e-11)
+    np.testing.assert_array_equal(got.step_state, 2 * x)
+    assert got.kept_state is None
+    assert got.escape["imperfection"] == dict(kind="random", wave_number=41)
+    assert got.escape["newton"] == dict(iterations=7, residual=2e-11)
+    assert read_pending(run.path, states=False).state is None     # the numbers only
     with pytest.raises(FloatingPointError, match="NaN"):
-        run.save_pending(dict(delta=0.1, state=np.array([np.nan])))
+        run.save_pending(dict(delta=0.1, step=0.025, state=np.array([np.nan])))
     with pytest.raises(FloatingPointError, match="step_state"):
-        run.save_pending(dict(delta=0.1, state=x, step_state=np.array([np.inf])))
+        run.save_pending(dict(delta=0.1, step=0.025, state=x, step_state=np.array([np.inf])))
+    with pytest.raises(ValueError, match="unknown key"):
+        run.save_pending(dict(delta=0.1, step=0.025, slide=3))
     run.add_step({"stage": "indent", "delta": 0.125}, state=x)
     assert run.load_pending() is None
     assert not list((tmp_path / "out" / "states").glob(".*"))

@@ -88,6 +88,14 @@ def test_default_scene_loads_and_round_trips():
         (lambda r: r.update(mesh={"m_max": 2.5}), ["[mesh] m_max", "auto"]),
         (lambda r: r.update(outputs={"vtk": "yes"}), ["[outputs] vtk", "true or false"]),
         (lambda r: r.update(solver={"tol": 1.0}), ["[solver] tol", "out of range"]),
+        (lambda r: r.update(solver={"step_growth": 0.9}), ["[solver] step_growth", "[1, 10]"]),
+        (lambda r: r.update(solver={"step_shrink": 0.0}), ["[solver] step_shrink", "(0, 1]"]),
+        (lambda r: r.update(solver={"rtol_stagnation": 0.1}),
+         ["[solver] rtol_stagnation", "out of range"]),
+        (lambda r: r.update(solver={"fast_iterations": 12}),
+         ["slow_iterations = 10", "fast_iterations = 12"]),
+        (lambda r: r.update(solver={"first_attempt_max_iter": 0}),
+         ["[solver] first_attempt_max_iter", "[1, 1000]"]),
         (lambda r: r.update(indenter={"kind": "point", "depths": [300.0]},
                             outputs={"wrinkles": True}), ["(0, 200]"]),
         (lambda r: r.update(indenter={"kind": "point", "depths": [150.0]},
@@ -124,3 +132,27 @@ def test_dimensionless_form():
     assert scene.shell.physical is None and scene.shell.nu == 0.3
     assert scene.indenter.depths == (0.5, 1.0)
     assert scene.max_depth == 1.0
+
+
+def test_solver_keys_reach_the_tuning_rules():
+    # [solver]'s Newton and step keys map onto femshell.options' dataclasses; the defaults are
+    # the dataclasses' (a scene without them runs as before the keys existed)
+    from femshell.options import NewtonOptions, StepControl
+    from femshell.run import _newton_options, step_control
+
+    default = parse_scene(physical(1e3))
+    control, newton = step_control(default), NewtonOptions(**_newton_options(default))
+    assert control == StepControl(max_step=1.0, min_step=1e-4, initial_step=0.25)
+    assert newton == NewtonOptions(max_iter=40)        # [solver] max_iter's own default
+    raw = physical(1e3)
+    raw["solver"] = dict(rtol_stagnation=1e-7, fast_iterations=3, slow_iterations=8,
+                         step_growth=2.0, step_shrink=0.5, first_attempt_max_iter=25,
+                         initial_step=0.1, max_step=0.5)
+    scene = parse_scene(raw)
+    assert step_control(scene) == StepControl(initial_step=0.1, max_step=0.5,
+                                              fast_iterations=3, slow_iterations=8,
+                                              growth=2.0, shrink=0.5,
+                                              first_attempt_max_iter=25)
+    assert _newton_options(scene)["rtol_stagnation"] == 1e-7
+    again = parse_scene(tomllib.loads(scene_to_toml(scene)))
+    assert again.solver == scene.solver

@@ -3,17 +3,19 @@
 Every file is written atomically (a temporary file in the same folder, then :func:`os.replace`), so
 an interrupted run leaves each file either as it was or complete: never a half-written CSV row.
 
-Layout (DESIGN.md, "the run contract")::
+Layout (``docs/method.md``, "the run contract")::
 
     scene.toml      the resolved scene, every default filled in
     steps.csv       one row per converged step
     summary.json    parameters, mesh, timings, outputs written, status
-    states/         one .npz per converged step (the full dof vector), for --resume
+    states/         one .npz per converged step (the full dof vector), for --resume;
+                    pending.npz: the work since the last converged step
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -23,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from femshell.io.scene import Scene, scene_to_toml
+from femshell.io.scene import Scene, SceneError, parse_scene, scene_to_toml, tomllib
+from femshell.solve.pending import PendingAttempt
 
-__all__ = ["RunDirError", "RunDir", "write_atomic"]
+__all__ = ["RunDir", "RunDirError", "write_atomic"]
 
 
 class RunDirError(RuntimeError):
@@ -67,21 +70,20 @@ def read_summary(run_dir) -> dict:
 
 #: a pending record's states: the attempt's (a checkpoint, a failed slide's last state), and in a
 #: saddle's escape the converged step's own and the saddle its kick started from
-PENDING_ARRAYS = ("state", "step_state", "kept_state")
+PENDING_ARRAYS = PendingAttempt.ARRAYS
 
 
-def read_pending(run_dir, states: bool = True) -> dict | None:
+def read_pending(run_dir, states: bool = True) -> PendingAttempt | None:
     """The record of ``run_dir/states/pending.npz`` (:meth:`RunDir.save_pending`), or None;
-    with ``states`` each of :data:`PENDING_ARRAYS` too (None without one)."""
+    with ``states`` its arrays too (else they read None)."""
     path = Path(run_dir) / "states" / "pending.npz"
     if not path.is_file():
         return None
     with np.load(path) as data:
         record = json.loads(str(data["record"]))
         if states:
-            for name in PENDING_ARRAYS:
-                record[name] = data[name] if name in data.files else None
-    return record
+            record.update({name: data[name] for name in PENDING_ARRAYS if name in data.files})
+    return PendingAttempt.from_record(record)
 
 
 def _jsonable(value, drop=()):
@@ -182,28 +184,24 @@ class RunDir:
 
     PENDING_ARRAYS = PENDING_ARRAYS
 
-    def save_pending(self, record: dict) -> Path:
+    def save_pending(self, record: PendingAttempt | dict) -> Path:
         """Keep the work since the last converged step (:func:`femshell.solve.path.indent`'s
-        ``on_pending`` record: numbers and the optional arrays :data:`PENDING_ARRAYS`) in
-        ``states/pending.npz``, replacing the one before."""
-        record = dict(record)
+        ``on_pending`` record, or a dict of its fields) in ``states/pending.npz``, replacing the
+        one before: its numbers as one JSON record, its arrays beside it."""
+        record = PendingAttempt.from_record(record)
         arrays = {}
-        for name in self.PENDING_ARRAYS:
-            value = record.pop(name, None)
-            if value is not None:
-                arrays[name] = np.asarray(value, dtype=float)
-                if not np.all(np.isfinite(arrays[name])):
-                    raise FloatingPointError(f"the pending {name} has NaN or Inf; it is not "
-                                             "saved")
+        for name, value in record.arrays().items():
+            arrays[name] = np.asarray(value, dtype=float)
+            if not np.all(np.isfinite(arrays[name])):
+                raise FloatingPointError(f"the pending {name} has NaN or Inf; it is not saved")
         buf = io.BytesIO()
-        np.savez(buf, record=np.array(json.dumps(_jsonable(record))), **arrays)
+        np.savez(buf, record=np.array(json.dumps(_jsonable(record.numbers()))), **arrays)
         path = self.path / "states" / "pending.npz"
         write_atomic(path, buf.getvalue())
         return path
 
-    def load_pending(self) -> dict | None:
-        """The record :meth:`save_pending` kept (each of :data:`PENDING_ARRAYS` None without
-        one), or None (:func:`read_pending`)."""
+    def load_pending(self) -> PendingAttempt | None:
+        """The record :meth:`save_pending` kept, or None (:func:`read_pending`)."""
         return read_pending(self.path)
 
     def clear_pending(self) -> None:
@@ -256,5 +254,13 @@ def _fmt(value):
 
 
 def _same_scene(a: str, b: str) -> bool:
-    strip = lambda s: [ln for ln in s.splitlines() if not ln.startswith("# resolved scene")]
-    return strip(a) == strip(b)
+    """Two resolved scenes' texts describe the same scene: every key equal, a key that the
+    older text lacks (added to femshell since) at its default -- so that a run folder written
+    before a key existed resumes."""
+    try:
+        sa, sb = (dataclasses.replace(parse_scene(tomllib.loads(t)), source=None)
+                  for t in (a, b))
+    except (SceneError, tomllib.TOMLDecodeError):
+        strip = lambda s: [ln for ln in s.splitlines() if not ln.startswith("# resolved scene")]
+        return strip(a) == strip(b)
+    return sa == sb

@@ -129,7 +129,8 @@ class MeshSpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
-    """Damped Newton and continuation settings."""
+    """Damped Newton and continuation settings (:class:`femshell.options.NewtonOptions` and
+    :class:`femshell.options.StepControl` fields a scene may set; :data:`SCHEMA` says which)."""
 
     tol: float = 1e-9
     max_iter: int = 40
@@ -138,6 +139,12 @@ class SolverSpec:
     min_step: float = 1e-4
     max_step: float = 1.0
     backend: str = "auto"
+    rtol_stagnation: float = 1e-6
+    fast_iterations: int = 4
+    slow_iterations: int = 10
+    step_growth: float = 1.5
+    step_shrink: float = 0.7
+    first_attempt_max_iter: int = 40
 
 
 @dataclass(frozen=True)
@@ -255,9 +262,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                    "||R||/||F_pressure||", lo=1e-14, hi=1e-3),
         "max_iter": Key("int", "-", 40, "[1, 1000]",
                         "Newton iterations per step (with [wrinkling] follow: a step's first "
-                        "attempt stops at 40; its retries past the switch and the slides off "
-                        "saddles go on in chunks of this while the energy falls, up to 300)",
-                        lo=1, hi=1000),
+                        "attempt stops at first_attempt_max_iter; its retries past the switch "
+                        "and the slides off saddles go on in chunks of this while the energy "
+                        "falls, up to 300)", lo=1, hi=1000),
         "pressure_steps": Key("int", "-", 2, "[1, 1000]", "load steps of the pressure ramp",
                               lo=1, hi=1000),
         "initial_step": Key("float", "-", 0.25, "(0, 100]", "first indentation step in delta",
@@ -268,6 +275,25 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         lo=0, hi=100, lo_open=True),
         "backend": Key("str", "-", "auto", "auto | pardiso | superlu", "sparse direct solver",
                        choices=("auto", "pardiso", "superlu")),
+        "rtol_stagnation": Key("float", "-", 1e-6, "[1e-14, 1e-2]", "scaled residual accepted "
+                               "where Newton stagnates at the energy's round-off (a nearly "
+                               "neutral wrinkle mode); a step stopped so is timed by its "
+                               "iterations until the residual stayed below it",
+                               lo=1e-14, hi=1e-2),
+        "fast_iterations": Key("int", "-", 4, "[0, slow_iterations]", "a step that cost at "
+                               "most this many Newton iterations is followed by a longer one "
+                               "(x step_growth)", lo=0, hi=1000),
+        "slow_iterations": Key("int", "-", 10, "[fast_iterations, 1000]", "a step that cost "
+                               "more than this many Newton iterations is followed by a shorter "
+                               "one (x step_shrink)", lo=0, hi=1000),
+        "step_growth": Key("float", "-", 1.5, "[1, 10]", "next step over the step taken after "
+                           "a fast step (at most max_step)", lo=1, hi=10),
+        "step_shrink": Key("float", "-", 0.7, "(0, 1]", "next step over the step taken after "
+                           "a slow step", lo=0, hi=1, lo_open=True),
+        "first_attempt_max_iter": Key("int", "-", 40, "[1, 1000]", "with [wrinkling] follow: "
+                                      "Newton iterations of a step's first attempt before it is "
+                                      "retried from the same state with max_iter (a step not "
+                                      "converged by 40 rarely is by 100)", lo=1, hi=1000),
     },
     "outputs": {
         "stability": Key("bool", "-", False, "true | false", "stability check at every step"),
@@ -494,6 +520,10 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
     if solver.max_step < solver.initial_step:
         raise SceneError(f"[solver] max_step = {solver.max_step} is below initial_step = "
                          f"{solver.initial_step}")
+    if solver.slow_iterations < solver.fast_iterations:
+        raise SceneError(f"[solver] slow_iterations = {solver.slow_iterations} is below "
+                         f"fast_iterations = {solver.fast_iterations}: a step cannot be both "
+                         "fast and slow")
     outputs = Outputs(**_with_defaults("outputs", _section(raw, "outputs")))
     wrinkling = Wrinkling(**_with_defaults("wrinkling", _section(raw, "wrinkling")))
     if wrinkling.follow and indenter.kind == "none":

@@ -217,9 +217,8 @@ def _check_symmetric(A, rtol=1e-10, seed=0):
 class _UpperMap:
     """How to gather the upper triangle of ``(A + A^T) / 2`` from ``A.data`` for one CSR pattern.
 
-    ``U.data = bincount(target, weight * A.data)``: built once per pattern (a sort of the keys,
-    ~1 s at 10M entries) and then a single O(nnz) pass per matrix, instead of a COO round trip
-    with a sort each time (measured 0.42 s per call on the default scene's 394k-dof tangent).
+    ``U.data = bincount(target, weight * A.data)``: built once per pattern (a sort of the keys)
+    and then a single O(nnz) pass per matrix, instead of a COO round trip with a sort each time.
     """
 
     def __init__(self, A):
@@ -532,10 +531,8 @@ def _raise_if_singular(solve, A, backend, reason):
 SUPERLU_DIAG_PIVOT_THRESH = 1e-4
 """SuperLU symmetric mode: a diagonal pivot of the scaled matrix is kept when it is at least this
 fraction of the largest entry of its column; otherwise SuperLU pivots off the diagonal, which
-costs fill and the inertia.  Measured on the FvK tangent, 119k dofs: 1e-4 takes no off-diagonal
-pivot (7.6 s, fill 14.6x), 1e-3 takes 35 (7.5 s, 15.4x, no inertia), same residual 5e-10;
-COLAMD with partial pivoting: 47 s, 42x.  Stability is checked after the fact
-(:data:`BACKWARD_ERROR`)."""
+costs fill and the inertia (on the FvK tangent 1e-4 takes no off-diagonal pivot; the measurement
+is in ``docs/history/solve.md``).  Stability is checked after the fact (:data:`BACKWARD_ERROR`)."""
 
 
 # --------------------------------------------------------------------------- PARDISO
@@ -957,10 +954,9 @@ def shared_solver(backend="auto", symmetric=True, n=0):
     by every factorization of that size (the constrained tangent's pattern does not change on a
     mesh), instead of one per call.
 
-    Measured on the default scene (262k dofs, PARDISO): the analysis (METIS ordering, symbolic
-    factorization) costs more than the numerical factorization, and a stability check, a
-    bisection point or a predictor each factorized from scratch.  The two most recent sizes
-    are kept (their handles hold PARDISO's analysis memory).
+    Why: the analysis (ordering, symbolic factorization) costs more than a numerical
+    factorization on the shell's tangents.  The two most recent sizes are kept (their handles
+    hold PARDISO's analysis memory).
     """
     key = (resolve_backend(backend), bool(symmetric), int(n))
     solver = _SHARED.pop(key, None)

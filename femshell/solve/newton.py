@@ -1,72 +1,33 @@
-r"""Damped Newton's method for energy minimization.
+r"""Damped Newton's method for energy minimization, and the rules that stop it.
 
-For a problem object with ``energy(y)``, ``gradient(y)`` and ``hessian(y)`` (sparse, symmetric),
-each iteration
+For a problem with ``energy(y)``, ``gradient(y)`` and ``hessian(y)`` (sparse, symmetric) each
+iteration factorizes the Levenberg–Marquardt-shifted tangent ``S K S + μ I``, ``S = diag|K|^-1/2``
+(the shift respects the different scales of the dofs), raising ``μ`` until the factorization's
+inertia says positive definite; backtracks (Armijo) on the energy along the step, and by the
+residual where the energy is flat to its round-off; and lowers the shift after an accepted step
+(``shift_rule``: by a decade, or by the residual ratio).  Every knob is a field of
+:class:`femshell.options.NewtonOptions`; the rules and why are in ``docs/method.md`` ("Newton"),
+their measurements in ``docs/history/solve.md``.
 
-1. factorizes the Levenberg–Marquardt-shifted tangent ``K + μ D``, ``D = diag(|K_ii|)`` (the
-   diagonal, so that the shift respects the very different scales of displacement, deflection and
-   derivative dofs), raising ``μ`` until the factorization's inertia says positive definite or --
-   when the backend cannot tell -- the step is a descent direction with positive curvature.  The
-   matrix is factorized symmetrically equilibrated, ``S K S + μ I`` with ``S = D^{-1/2}`` (same
-   inertia; without it PARDISO perturbs pivots of the Argyris tangent at tau = 1e4);
-2. backtracks (Armijo) on the energy along the step, and where the energy is flat to round-off
-   (near convergence its changes are ``O(‖R‖²)``) accepts on a decrease of the residual norm --
-   flat: it changed by less than ``1e3 eps |E|``, or the step is unshifted, the quadratic model
-   predicts a change below that and the energy changed by at most :data:`NOISE_CEILING` times
-   it (evaluation noise: measured 8x ``1e3 eps |E|`` at ``E = 2950``);
-3. lowers the shift after each accepted step (``shift_rule="decade"``: ``μ ← μ / 10``, to 0
-   below ``mu_min``); the next iteration starts from that shift -- unless this iteration had to
-   raise it (the tangent was indefinite at the lower shift), then the next one starts at the same
-   shift: trying the lower one again costs a factorization that is rejected (measured on a
-   wrinkled step of the default scene: five iterations in a row at ``μ = 1e-2``, each paying for
-   a rejected ``1e-3``).  ``shift_rule="ser"`` instead follows the residual, switched evolution
-   relaxation: ``μ ← μ ‖R_new‖ / ‖R_old‖`` (at most tenfold up, to 0 below ``mu_min``) -- the
-   shift of pseudo-transient continuation ``(D / Δt + K) p = -R`` with ``μ ~ 1 / Δt``, whose
-   time step grows as ``Δt_{k+1} = Δt_k ‖R_k‖ / ‖R_{k+1}‖`` (Mulder & van Leer, "Experiments
-   with implicit upwind methods for the Euler equations", J. Comput. Phys. 59, 1985; Kelley &
-   Keyes, "Convergence analysis of pseudo-transient continuation", SIAM J. Numer. Anal. 35,
-   1998): the shift falls as fast as the residual, and stays up while the residual does not --
-   which on a wrinkled state, whose residual plateaus while the pattern drifts along its soft
-   modes, keeps the steps short (measured in ``validation/reports/ser_study``: more
-   factorizations than the decade rule from noise-seeded starts; so not the default).
+Stopping rules (:attr:`NewtonResult.stop_reason`), on the scaled residual ``r = ‖R‖ / R_ref``
+(``R_ref = problem.residual_scale``, else ``max(1, ‖R(y0)‖)``):
 
-Convergence
------------
-The scaled residual is ``r = ‖R_y‖₂ / R_ref`` with ``R_ref = problem.residual_scale`` (for the shell:
-the norm of the reduced pressure load at full pressure, O(1) and independent of ``tau``), or
-``max(1, ‖R_y(y0)‖₂)`` when the problem has none.  Converged when ``r <= rtol``, or when the full
-unshifted Newton step is tiny, ``‖Δy‖_∞ <= stol (1 + ‖y‖_∞)``, while ``r <= rtol_stagnation``
-(round-off stagnation), or when ``r <= rtol_stagnation``, the unshifted step had to be
-backtracked, and either its Newton decrement ``-g·p / 2`` (the quadratic model's estimate of the
-energy still to gain) is below the energy's round-off ``1e3 eps |E|``, or three such damped
-steps in a row gained less than that each, or the line search found no step along which the
-energy decreases beyond round-off or the residual decreases (energy stagnation:
-along a nearly neutral mode -- a wrinkle pattern's slow drift -- the full step overshoots and
-damped steps crawl on at round-off in energy.  Measured on the default scene's step 4.51 -> 5:
-before these rules 83 iterations (321 s), 69 of them crawling from ``r = 1.8e-8`` to
-``1.5e-10`` at ``1e-13`` in energy each; with the decrement rule 18 iterations (88 s), stopped
-at ``r = 6.6e-8``, the energy 1.7e-10 (1.7e-12 relative) above the crawled state's, the
-indentation force within 2e-10 relative, the same wave number -- the states differ by 2 % of
-``max |x|`` along the pattern's neutral drift.  From a slightly different state at 4.51 the
-decrement stayed above round-off while steps of 1e-3 crawled on (100 iterations, a failure); the
-three-flat-steps rule stopped that one after 19 iterations at ``r = 1.9e-8``).  And, after
-:data:`NEUTRAL_STOP_AFTER` iterations, when ``r <= rtol_stagnation`` and the full step's Newton
-decrement without its nearly neutral mode (:func:`femshell.solve.stability.without_neutral_mode`) is
-below the round-off of what the energy sums, ``1e3 eps (|bending| + |stretching| + |pressure
-work|)`` (``problem.energy_scale``, else ``|E|``): the state is an equilibrium but for the
-pattern's rotation against the mesh.  Measured on paper-tau944-d5's step 4.616 -> 4.691
-(1.30M dofs; ``validation/glide_probe.py``), a *glide*: the m = 41 pattern's phase moved by the
-same 3e-4 to 1e-3 per iteration on every ring, its amplitude fixed to 3e-4, full steps accepted
-for a gain of 1-6e-11 in energy each (the decrement 4-9e-11), the residual hovering at 0.5-3e-6;
-40 iterations and then a 300-iteration slide went by without convergence.  The decrement
-without the rotation was 6-9e-12, the energy's parts 0.008 + 21.6 + 27.4 (round-off 1.1e-11)
-for ``E = -5.2`` (``1e3 eps |E|`` = 1.2e-12); with the stop the step took 14 iterations.  Such a
-stop is logged and the residual reached is returned; it is tried from ``r <= 10 rtol_stagnation``
-on, and takes the step without the mode when that lands at ``r <= rtol_stagnation`` (else it stops
-only at ``r <= rtol_stagnation``).  Otherwise :class:`NewtonFailure` is raised: a
-non-equilibrium state is never returned silently.
+- ``"converged"``: ``r <= rtol``;
+- ``"step-stagnation"``: the full unshifted step is below ``stol (1 + ‖y‖_∞)`` and
+  ``r <= rtol_stagnation`` (round-off stagnation);
+- ``"energy-decrement"``, ``"flat-steps"``, ``"no-descent"``: at ``r <= rtol_stagnation`` the
+  unshifted step had to be damped and the Newton decrement is below the energy's round-off, or
+  ``flat_steps_stop`` damped steps in a row gained less than that, or the line search found no
+  descent above round-off (energy stagnation: along a nearly neutral mode damped steps crawl);
+- ``"neutral-mode"``: after ``neutral_stop_after`` iterations, at ``r <= rtol_stagnation``, the
+  energy still to gain without a nearly neutral mode (a wrinkle pattern's rotation against the
+  mesh) is below the round-off of the energy's parts (``problem.energy_scale``).
+
+Otherwise :class:`NewtonFailure` is raised (its ``reason``: ``"max-iter"``, ``"line-search"``,
+``"non-finite"``, ``"no-shift"``): a non-equilibrium state is never returned silently.
 """
 
+import dataclasses
 import logging
 import os
 import time
@@ -75,31 +36,22 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from femshell.options import NewtonOptions, OptionsError
 from femshell.solve.linalg import EquilibratedFactor, equilibrated, shared_solver
 
-__all__ = ["NewtonFailure", "NewtonResult", "newton", "ENERGY_ROUND_OFF"]
+__all__ = ["ENERGY_ROUND_OFF", "NewtonFailure", "NewtonResult", "newton", "newton_options"]
 
 log = logging.getLogger(__name__)
 
-#: Iterations after which a step at the round-off residual may stop with only a nearly neutral
-#: mode left to move along (the glide of the module notes); below it a step converges as before.
-NEUTRAL_STOP_AFTER = 10
-
-#: Relative round-off of the energy (times ``max(1, |E|)``): changes below it are flat to the
-#: line search and to the stagnation stop (and to :func:`femshell.wrinkling.slide`'s progress test).
-ENERGY_ROUND_OFF = 1e3 * np.finfo(float).eps
-
-#: How far above ``1e3 eps |E|`` an energy change still counts as round-off noise when the
-#: quadratic model predicts less than that (the line search then goes by the residual).  Measured
-#: on a tau = 3000 cap indented to delta = 39 (592 triangles, no follower, E = 2950): the full
-#: Newton step from a scaled residual of 6.8e-6 lands at 1.8e-9, the model's decrease 9e-11, but
-#: the energy evaluates 5e-9 *higher* (8x its 6.5e-10 round-off estimate); the line search
-#: backtracked to steps of 1e-3 and crawled 33 iterations at 6.8e-6 to the 40-iteration cap.
-NOISE_CEILING = 100.0
-
-#: Default ``rtol_stagnation``: the scaled residual accepted where a step stagnates at round-off
-#: (also what :meth:`NewtonResult.settled` times a step by, in :func:`femshell.solve.path.indent`).
-RTOL_STAGNATION = 1e-6
+_DEFAULTS = NewtonOptions()
+#: :attr:`femshell.options.NewtonOptions.neutral_stop_after`'s default
+NEUTRAL_STOP_AFTER = _DEFAULTS.neutral_stop_after
+#: relative energy round-off (times ``max(1, |E|)``), also :func:`femshell.wrinkling.slide`'s
+ENERGY_ROUND_OFF = _DEFAULTS.energy_round_off
+#: :attr:`femshell.options.NewtonOptions.noise_ceiling`'s default
+NOISE_CEILING = _DEFAULTS.noise_ceiling
+#: default ``rtol_stagnation``, also what :meth:`NewtonResult.settled` times a path's step by
+RTOL_STAGNATION = _DEFAULTS.rtol_stagnation
 
 
 @dataclass
@@ -118,6 +70,12 @@ class NewtonResult:
     history : list of dict
         One record per iteration: ``iteration``, scaled ``residual`` and ``energy`` after the step,
         line-search ``step`` length (0 for the initial record), the ``shift`` μ used, ``wall_s``.
+    factorizations : int
+        Sparse factorizations made (rejected shifts included).
+    stop_reason : str
+        The rule that stopped the iteration (module docstring): ``"converged"``,
+        ``"step-stagnation"``, ``"energy-decrement"``, ``"flat-steps"``, ``"no-descent"`` or
+        ``"neutral-mode"``.
     """
 
     state: np.ndarray
@@ -126,14 +84,13 @@ class NewtonResult:
     energy: float
     history: list = field(default_factory=list)
     factorizations: int = 0
+    stop_reason: str = "converged"
 
     def settled(self, tolerance):
         """Iterations after which the scaled residual stayed at or below ``tolerance`` (e.g.
         ``rtol_stagnation``) to the end; ``iterations`` if it ended above it or there is no
         history.  For a solve stopped on round-off stagnation this is what the step cost: the
-        iterations after it only wandered at the residual's round-off floor (measured at
-        tau = 944, 1.30M dofs, delta = 3.83: the residual 8.9e-8 after iteration 1, then seven
-        more between 2e-7 and 8e-7 before the stagnation stop)."""
+        iterations after it only wandered at the residual's round-off floor."""
         residuals = [h["residual"] for h in self.history]
         if not residuals or not residuals[-1] <= tolerance:
             return self.iterations
@@ -144,15 +101,27 @@ class NewtonResult:
 
 
 class NewtonFailure(RuntimeError):
-    """Newton did not converge; carries the last ``state`` and the ``history``."""
+    """Newton did not converge; carries the last ``state``, the ``history`` and the ``reason``
+    (``"max-iter"``, ``"line-search"``, ``"non-finite"``, ``"no-shift"``, or None)."""
 
-    def __init__(self, message, state, history):
+    def __init__(self, message, state, history, reason=None):
         super().__init__(message)
         self.state = state
         self.history = history
+        self.reason = reason
 
 
-def _shifted_step(solver, K, g, mu, mu0, mu_max):
+def newton_options(options=None, **fields) -> NewtonOptions:
+    """``options`` (default :class:`~femshell.options.NewtonOptions`) with ``fields`` replaced;
+    a :class:`TypeError` names a keyword that is not a field."""
+    options = _DEFAULTS if options is None else options
+    unknown = sorted(set(fields) - {f.name for f in dataclasses.fields(NewtonOptions)})
+    if unknown:
+        raise TypeError(f"newton() got unexpected keyword argument(s) {', '.join(unknown)}")
+    return dataclasses.replace(options, **fields) if fields else options
+
+
+def _shifted_step(solver, K, g, mu, mu0, mu_max, shift_raise=10.0):
     """Solve ``(K + μ D) p = -g``, ``D = diag |K|``, with ``μ`` raised until positive definite.
 
     Factorizes the equilibrated ``S (K + μ D) S = S K S + μ I``.  Returns ``p, μ`` and the
@@ -181,15 +150,16 @@ def _shifted_step(solver, K, g, mu, mu0, mu_max):
                 ok = np.all(np.isfinite(p)) and g @ p < 0 and p @ (K @ p) > 0
             if ok or not g.any():
                 return p, mu, (factor, s)
-        mu = max(10.0 * mu, mu0)
+        mu = max(shift_raise * mu, mu0)
         if mu > mu_max:
             raise np.linalg.LinAlgError(f"no positive-definite shift up to mu={mu_max:g}")
 
 
-def _reused_step(K, g, cache, rtol=1e-6, max_krylov=3):
+def _reused_step(K, g, cache, rtol=1e-6, max_krylov=3, check=10.0):
     """Solve ``K p = -g`` by GMRES preconditioned with an earlier factorization ``cache`` (of a
-    nearby positive-definite tangent); None if it needs more than ``max_krylov`` iterations or
-    ``p`` is not a descent direction (the caller then refactorizes).
+    nearby positive-definite tangent); None if it needs more than ``max_krylov`` iterations,
+    misses ``check x rtol`` in its true residual, or ``p`` is not a descent direction (the
+    caller then refactorizes).
 
     Inexact Newton (forcing term ``rtol``): one factorization serves the later iterations of a
     step, and the next step's first ones, while the tangent changes little."""
@@ -201,15 +171,15 @@ def _reused_step(K, g, cache, rtol=1e-6, max_krylov=3):
                          maxiter=1)
     if info != 0 or not np.all(np.isfinite(p)) or not g @ p < 0:
         return None
-    if np.linalg.norm(K @ p + g) > 10.0 * rtol * np.linalg.norm(g):
+    if np.linalg.norm(K @ p + g) > check * rtol * np.linalg.norm(g):
         return None
     return p
 
 
 def _without_neutral_mode(K, cache, p):
     """``p`` without its component along a nearly neutral mode of ``K``
-    (:func:`femshell.solve.stability.without_neutral_mode`), or None; ``cache = (factor of S K S, s)``
-    is the step's own factorization."""
+    (:func:`femshell.solve.stability.without_neutral_mode`), or None; ``cache = (factor of S K S,
+    s)`` is the step's own factorization."""
     from femshell.solve.stability import without_neutral_mode
 
     q, rho = without_neutral_mode(K, EquilibratedFactor(*cache), p)   # K⁻¹ = S (S K S)⁻¹ S
@@ -218,219 +188,250 @@ def _without_neutral_mode(K, cache, p):
     return q
 
 
-def newton(problem, y0, rtol=1e-9, stol=1e-12, rtol_stagnation=RTOL_STAGNATION, max_iter=50,
-           neutral_stop_after=NEUTRAL_STOP_AFTER,
-           mu0=1e-4, mu_min=1e-8, mu_max=1e8, armijo=1e-4, min_alpha=2.0 ** -20,
-           reuse=None, reuse_cache=None, shift_rule=None):
+def _environment(opts):
+    """The shift rule and the reuse switch: the options', else the environment's."""
+    shift_rule = opts.shift_rule
+    if shift_rule is None:
+        shift_rule = os.environ.get("FEMSHELL_SHIFT_RULE", "decade")
+        if shift_rule not in ("decade", "ser"):
+            raise OptionsError(f"NewtonOptions.shift_rule = {shift_rule!r} (from "
+                               "FEMSHELL_SHIFT_RULE): must be one of 'decade', 'ser'")
+    reuse = opts.reuse
+    if reuse is None:
+        reuse = os.environ.get("FEMSHELL_REUSE", "0") == "1"
+    return shift_rule, reuse
+
+
+class _Descent:
+    """One :func:`newton` solve in progress: the iterate ``y``, its gradient ``g``, ``energy``,
+    scaled residual ``res``, the shift ``mu`` to start the next iteration from, the history."""
+
+    def __init__(self, problem, y0, opts, reuse_cache):
+        self.problem, self.opts = problem, opts
+        self.shift_rule, self.reuse = _environment(opts)
+        self.y = np.array(y0, dtype=float)
+        self.g = problem.gradient(self.y)
+        self.energy = problem.energy(self.y)
+        norm = np.linalg.norm(self.g)
+        self.ref = getattr(problem, "residual_scale", None) or max(1.0, float(norm))
+        self.res = norm / self.ref
+        self.history = []
+        self.mu, self.t0 = 0.0, time.perf_counter()
+        self.flat_tol = opts.energy_round_off        # relative energy round-off
+        self.flat_steps = 0
+        self.solver = shared_solver(symmetric=True, n=self.y.size)   # one analysis per size
+        self.cache = reuse_cache if reuse_cache is not None else {}
+        if self.cache.get("n") != self.y.size:
+            self.cache.clear()
+        self.factorizations = self.reused = 0
+        self.record(0, 0.0)
+
+    def record(self, k, alpha):
+        self.history.append(dict(iteration=k, residual=self.res, energy=self.energy, step=alpha,
+                                 shift=self.mu, wall_s=time.perf_counter() - self.t0))
+        log.debug("newton %3d  residual %.3e  energy %.12g  step %.3g  shift %.1e",
+                  k, self.res, self.energy, alpha, self.mu)
+
+    def fail(self, message, reason):
+        return NewtonFailure(f"newton: {message}", self.y, self.history, reason=reason)
+
+    def tangent_step(self, K, k):
+        """The step ``p`` from the tangent ``K``: a reused factorization's (GMRES) where that
+        pays, else a fresh, shifted one's; returns ``p``, whether the shift had to be raised,
+        and the ``(factor, S)`` made (None for a reused step)."""
+        opts = self.opts
+        if self.reuse and self.mu == 0.0 and self.cache.get("factor") is not None:
+            p = _reused_step(K, self.g, self.cache["factor"], opts.krylov_rtol, opts.max_krylov,
+                             opts.krylov_check)
+            if p is not None:
+                self.reused += 1
+                return p, False, None
+        mu_tried = self.mu
+        try:
+            p, self.mu, factor = _shifted_step(self.solver, K, self.g, self.mu, opts.mu0,
+                                               opts.mu_max, opts.shift_raise)
+        except np.linalg.LinAlgError as err:
+            raise self.fail(f"{err} at iteration {k}", "no-shift") from err
+        self.factorizations += 1
+        if self.reuse:
+            self.cache.update(n=self.y.size, factor=factor if self.mu == 0.0 else None)
+        return p, self.mu > mu_tried, factor
+
+    def neutral_stop(self, K, factor, p, k):
+        """The neutral-mode rule: True to stop (having taken the step without the mode where it
+        lands at ``r <= rtol_stagnation``), when the energy still to gain without a nearly
+        neutral mode is below the round-off of what the energy sums (its parts can be 10x |E|)."""
+        opts, g = self.opts, self.g
+        q = _without_neutral_mode(K, factor, p)
+        if q is not None:
+            log.debug("newton: decrement %.2e, without the nearly neutral mode %.2e",
+                      -0.5 * (g @ p), -0.5 * (g @ q))
+        scale = getattr(self.problem, "energy_scale", None)
+        floor = self.flat_tol * max(1.0, abs(self.energy),
+                                    scale(self.y) if scale is not None else 0.0)
+        if q is None or not -0.5 * (g @ q) <= floor:
+            return False
+        y_q = self.y + q            # where the equilibrium is but for the mode
+        e_q, g_q = self.problem.energy(y_q), self.problem.gradient(y_q)
+        r_q = np.linalg.norm(g_q) / self.ref
+        landed = r_q <= opts.rtol_stagnation and e_q <= self.energy + floor
+        if landed:
+            self.y, self.g, self.energy, self.res = y_q, g_q, e_q, r_q
+            self.record(k, 1.0)
+        if not (landed or self.res <= opts.rtol_stagnation):
+            return False
+        log.info("newton: stopped at residual %.2e after %d iterations: only a nearly neutral "
+                 "mode is left to move along (the energy still to gain without it %.1e, below "
+                 "its round-off %.1e)", self.res, len(self.history) - 1, -0.5 * (self.g @ q),
+                 floor)
+        return True
+
+    def flat(self, change, gain, round_off):
+        """The energy cannot tell this step from none: it changed by less than its round-off,
+        or (unshifted) the quadratic model's ``gain`` is below that and the ``change`` within
+        ``noise_ceiling`` of it -- round-off noise (the step is then taken on the residual)."""
+        return change <= round_off or (self.mu == 0.0 and gain <= round_off
+                                       and change <= self.opts.noise_ceiling * round_off)
+
+    def line_search(self, K, factor, p, step, slope, k):
+        """Backtrack along ``p`` (Armijo on the energy; by the residual where the energy is flat).
+
+        A rejected full unshifted step is tried once without its nearly neutral mode (a wrinkle
+        pattern's rotation may carry it far past where the energy is quadratic), then the step
+        itself is backtracked.  Returns ``(alpha, y, energy, gradient, step, slope)`` of the
+        accepted point, or None where no step descends above round-off at
+        ``r <= rtol_stagnation`` (energy stagnation); raises :class:`NewtonFailure` otherwise."""
+        opts, y, energy = self.opts, self.y, self.energy
+        alpha, full, dropped = 1.0, None, False
+        while True:
+            if alpha == 0.5 and self.mu == 0.0 and factor is not None and full is None:
+                full = (p, step, slope)
+                q = _without_neutral_mode(K, factor, p)
+                if q is not None:
+                    p, alpha, dropped = q, 1.0, True
+                    step, slope = np.abs(q).max() / (1.0 + np.abs(y).max()), self.g @ q
+            elif alpha == 0.5 and dropped:
+                (p, step, slope), dropped = full, False
+            y_try = y + alpha * p
+            e_try = self.problem.energy(y_try)
+            change, round_off = abs(e_try - energy), self.flat_tol * max(1.0, abs(energy))
+            flat = self.flat(change, -alpha * slope, round_off)
+            if not np.isfinite(e_try):       # NaN/Inf energy: never a candidate, backtrack
+                alpha *= 0.5
+                if alpha < opts.min_alpha:
+                    raise self.fail(f"the energy is not finite along the step at iteration {k} "
+                                    f"(residual {self.res:.3e}); the load step is too large or "
+                                    "the state unphysical: try a smaller step", "non-finite")
+                continue
+            if not flat and e_try <= energy + opts.armijo * alpha * slope:
+                g_try = self.problem.gradient(y_try)
+                if np.all(np.isfinite(g_try)):
+                    return alpha, y_try, e_try, g_try, step, slope
+            if flat:
+                g_try = self.problem.gradient(y_try)
+                gain = opts.neutral_step_gain if dropped else 1.0
+                if np.linalg.norm(g_try) / self.ref < gain * self.res:
+                    return alpha, y_try, e_try, g_try, step, slope
+            alpha *= 0.5
+            if alpha < opts.min_alpha:
+                if self.mu == 0.0 and self.res <= opts.rtol_stagnation:
+                    return None
+                raise self.fail(f"line search failed at iteration {k} (residual "
+                                f"{self.res:.3e}); try a smaller load step", "line-search")
+
+    def accept(self, found, raised, k):
+        """Move to the line search's point, lower the shift (unless this iteration raised it:
+        the lower one would be indefinite again), and return the stagnation rule that stops
+        here, or None."""
+        opts = self.opts
+        alpha, y_try, e_try, g_try, step, slope = found
+        decrement = -0.5 * slope    # the quadratic model's E(y) - E(y*): unshifted, the gap
+        decrease = self.energy - e_try
+        self.y, self.g, self.energy = y_try, g_try, e_try
+        res_old, self.res = self.res, np.linalg.norm(g_try) / self.ref
+        self.record(k, alpha)
+        shift_used = mu = self.mu
+        if not raised:
+            mu = mu / opts.shift_lower if self.shift_rule == "decade" \
+                else mu * min(opts.shift_raise, self.res / res_old)
+            self.mu = mu if mu >= opts.mu_min else 0.0
+        stagnating = shift_used == 0.0 and self.res <= opts.rtol_stagnation
+        if stagnating and alpha == 1.0 and step <= opts.stol:
+            return "step-stagnation"
+        round_off = self.flat_tol * max(1.0, abs(self.energy))
+        damped = stagnating and alpha < 1.0
+        self.flat_steps = self.flat_steps + 1 if damped and decrease <= round_off else 0
+        if damped and decrement <= round_off:
+            return "energy-decrement"
+        if damped and self.flat_steps >= opts.flat_steps_stop:
+            return "flat-steps"
+        return None
+
+
+def newton(problem, y0, *, options=None, reuse_cache=None, **fields):
     r"""Minimize ``problem.energy`` from ``y0`` by damped, regularized Newton.
 
     Parameters
     ----------
     problem : object
         With ``energy(y) -> float``, ``gradient(y) -> (m,)``, ``hessian(y) -> sparse (m, m)``;
-        optionally ``residual_scale`` (float), the reference norm ``R_ref``.
+        optionally ``residual_scale`` (float), the reference norm ``R_ref``, and
+        ``energy_scale(y)``, the size of the energy's parts (for the neutral-mode rule).
     y0 : ndarray, shape (m,)
         Initial free unknowns.
-    rtol : float, default 1e-9
-        Tolerance on the scaled residual ``‖R_y‖₂ / R_ref``.
-    stol : float, default 1e-12
-        Relative step-size tolerance ``‖Δy‖_∞ / (1 + ‖y‖_∞)`` (with ``rtol_stagnation``).
-    rtol_stagnation : float, default :data:`RTOL_STAGNATION` (1e-6)
-        Scaled residual accepted when the step has stagnated at round-off.
-    max_iter : int, default 50
-    neutral_stop_after : int, default :data:`NEUTRAL_STOP_AFTER`
-        After this many iterations, stop at ``r <= rtol_stagnation`` when the energy still to
-        gain without a nearly neutral mode is below round-off (see Convergence).
-    mu0 : float, default 1e-4
-        First nonzero Levenberg–Marquardt shift (relative to ``diag |K|``), raised tenfold until
-        positive definite.
-    mu_min, mu_max : float, defaults 1e-8, 1e8
-        Shifts decreasing below ``mu_min`` become 0; beyond ``mu_max`` Newton fails.
-    armijo : float, default 1e-4
-        Sufficient-decrease constant.
-    min_alpha : float, default 2**-20
-        Smallest line-search step before giving up.
-    reuse : bool, optional
-        Reuse the last unshifted factorization as a GMRES preconditioner (:func:`_reused_step`)
-        while it converges in a few Krylov iterations, refactorizing only when it stops
-        paying.  Default: the ``FEMSHELL_REUSE`` environment variable ("1" = on), else off.
+    options : femshell.options.NewtonOptions, optional
+        The tuning rules (default: ``NewtonOptions()``).
     reuse_cache : dict, optional
-        A dict shared across calls (e.g. the steps of a path): the factorization is kept in
-        it under ``"factor"`` so that the next solve can start from it.
-    shift_rule : {"decade", "ser"}, optional
-        How the shift ``μ`` (dimensionless: relative to ``diag |K|``) is lowered after an
-        iteration that did not have to raise it.  ``"decade"``: ``μ ← μ / 10``.  ``"ser"``
-        (switched evolution relaxation, Mulder & van Leer 1985; Kelley & Keyes 1998):
-        ``μ ← μ min(10, ‖R_new‖ / ‖R_old‖)``, the residual ratio of the iteration.  Either way
-        ``μ < mu_min`` becomes 0, and an indefinite tangent raises ``μ`` tenfold (from
-        ``mu0`` when ``μ = 0``) until positive definite; an iteration that raised it passes it
-        on unchanged.  Default: the ``FEMSHELL_SHIFT_RULE`` environment variable, else
-        ``"decade"``.
+        Shared across calls (e.g. the steps of a path) with ``reuse``: the factorization is
+        kept in it under ``"factor"`` so that the next solve can start from it.
+    **fields
+        Fields of :class:`~femshell.options.NewtonOptions` replacing ``options``' (``rtol``,
+        ``max_iter``, ``rtol_stagnation``, ``shift_rule``, ...).
 
     Returns
     -------
     NewtonResult
+        With the ``stop_reason`` (module docstring).
 
     Raises
     ------
     NewtonFailure
-        After ``max_iter`` steps or a failed line search, with the last state and history.
+        After ``max_iter`` steps, a failed line search or no positive-definite shift, with the
+        last state, the history and the reason.
     """
-    if max_iter < 0:
-        raise ValueError(f"max_iter={max_iter} must be >= 0")
-    if shift_rule is None:
-        shift_rule = os.environ.get("FEMSHELL_SHIFT_RULE", "decade")
-    if shift_rule not in ("decade", "ser"):
-        raise ValueError(f"shift_rule={shift_rule!r} is not 'decade' or 'ser'")
-    y = np.array(y0, dtype=float)
-    g = problem.gradient(y)
-    energy = problem.energy(y)
-    ref = getattr(problem, "residual_scale", None) or max(1.0, float(np.linalg.norm(g)))
-    res = np.linalg.norm(g) / ref
-    history = []
-    mu, step, t0 = 0.0, 0.0, time.perf_counter()
-    flat_tol = ENERGY_ROUND_OFF               # relative energy round-off (line search, stop)
-    stagnated, flat_steps = False, 0
-    solver = shared_solver(symmetric=True, n=y.size)   # one symbolic analysis per problem size
-    if reuse is None:
-        reuse = os.environ.get("FEMSHELL_REUSE", "0") == "1"
-    cache = reuse_cache if reuse_cache is not None else {}
-    if cache.get("n") != y.size:
-        cache.clear()
-    factorizations = reused = 0
-
-    def record(k, alpha):
-        rec = dict(iteration=k, residual=res, energy=energy, step=alpha, shift=mu,
-                   wall_s=time.perf_counter() - t0)
-        history.append(rec)
-        log.debug("newton %3d  residual %.3e  energy %.12g  step %.3g  shift %.1e",
-                 k, res, energy, alpha, mu)
-
-    record(0, 0.0)
-    factor = None
-    for k in range(1, max_iter + 1):
-        if res <= rtol:
+    opts = newton_options(options, **fields)
+    run = _Descent(problem, y0, opts, reuse_cache)
+    reason = None
+    for k in range(1, opts.max_iter + 1):
+        if run.res <= opts.rtol:
             break
-        K = problem.hessian(y)
-        p, raised = None, False
-        if reuse and mu == 0.0 and cache.get("factor") is not None:
-            p = _reused_step(K, g, cache["factor"])
-            reused += p is not None
-        if p is None:
-            mu_tried = mu
-            try:
-                p, mu, factor = _shifted_step(solver, K, g, mu, mu0, mu_max)
-            except np.linalg.LinAlgError as err:
-                raise NewtonFailure(f"newton: {err} at iteration {k}", y, history) from err
-            raised = mu > mu_tried
-            factorizations += 1
-            if reuse:
-                cache.update(n=y.size, factor=factor if mu == 0.0 else None)
-        step = np.abs(p).max() / (1.0 + np.abs(y).max())
-        slope = g @ p
-        if (k > neutral_stop_after and mu == 0.0 and factor is not None
-                and res <= 10.0 * rtol_stagnation and step > stol):
-            q = _without_neutral_mode(K, factor, p)
-            if q is not None:
-                log.debug("newton: decrement %.2e, without the nearly neutral mode %.2e",
-                          -0.5 * slope, -0.5 * (g @ q))
-            # (the round-off of what the energy sums: its parts can be 10x |E|)
-            scale = getattr(problem, "energy_scale", None)
-            floor = flat_tol * max(1.0, abs(energy), scale(y) if scale is not None else 0.0)
-            if q is not None and -0.5 * (g @ q) <= floor:
-                # the step without the mode: where the equilibrium is but for the mode
-                y_q = y + q
-                e_q, g_q = problem.energy(y_q), problem.gradient(y_q)
-                r_q = np.linalg.norm(g_q) / ref
-                landed = r_q <= rtol_stagnation and e_q <= energy + floor
-                if landed:
-                    y, g, energy, res = y_q, g_q, e_q, r_q
-                    record(k, 1.0)
-                if landed or res <= rtol_stagnation:
-                    log.info("newton: stopped at residual %.2e after %d iterations: only a "
-                             "nearly neutral mode is left to move along (the energy still to gain "
-                             "without it %.1e, below its round-off %.1e)", res,
-                             len(history) - 1, -0.5 * (g @ q), floor)
-                    stagnated = "neutral"      # (logged: not the damped-step message below)
-                    break
-        alpha, full, dropped = 1.0, None, False
-        while True:
-            if alpha == 0.5 and mu == 0.0 and factor is not None and full is None:
-                # the full unshifted step was rejected: a nearly neutral mode (a wrinkle
-                # pattern's rotation against the mesh) may carry it far past where the energy
-                # is quadratic along that mode.  Try the full step without it, once; if that
-                # is rejected too, backtrack along the step itself as before.
-                full = (p, step, slope)
-                q = _without_neutral_mode(K, factor, p)
-                if q is not None:
-                    p, alpha, dropped = q, 1.0, True
-                    step, slope = np.abs(q).max() / (1.0 + np.abs(y).max()), g @ q
-            elif alpha == 0.5 and dropped:
-                (p, step, slope), dropped = full, False
-            y_try = y + alpha * p
-            e_try = problem.energy(y_try)
-            change, round_off = abs(e_try - energy), flat_tol * max(1.0, abs(energy))
-            # flat: the energy cannot tell this step from none -- it changed by less than its
-            # round-off, or (unshifted) the quadratic model says it should change by less than
-            # that and what it did change is within NOISE_CEILING of it: round-off noise (the
-            # step is then taken only if it lowers the residual)
-            flat = change <= round_off or (mu == 0.0 and -alpha * slope <= round_off
-                                           and change <= NOISE_CEILING * round_off)
-            if not np.isfinite(e_try):       # NaN/Inf energy: never a candidate, backtrack
-                alpha *= 0.5
-                if alpha < min_alpha:
-                    raise NewtonFailure(f"newton: the energy is not finite along the step at "
-                                        f"iteration {k} (residual {res:.3e}); the load step is "
-                                        "too large or the state unphysical: try a smaller step",
-                                        y, history)
-                continue
-            if not flat and e_try <= energy + armijo * alpha * slope:
-                g_try = problem.gradient(y_try)
-                if np.all(np.isfinite(g_try)):
-                    break
-            if flat:
-                g_try = problem.gradient(y_try)
-                # (the step without the neutral mode must at least halve the residual: it
-                # moves little, and a round-off decrease is no progress)
-                if np.linalg.norm(g_try) / ref < (0.5 if dropped else 1.0) * res:
-                    break
-            alpha *= 0.5
-            if alpha < min_alpha:
-                if mu == 0.0 and res <= rtol_stagnation:
-                    break              # no descent left above round-off: energy stagnation
-                raise NewtonFailure(f"newton: line search failed at iteration {k} (residual "
-                                    f"{res:.3e}); try a smaller load step", y, history)
+        K = problem.hessian(run.y)
+        p, raised, factor = run.tangent_step(K, k)
+        step = np.abs(p).max() / (1.0 + np.abs(run.y).max())
+        slope = run.g @ p
+        if (k > opts.neutral_stop_after and run.mu == 0.0 and factor is not None
+                and run.res <= opts.neutral_try_above * opts.rtol_stagnation
+                and step > opts.stol and run.neutral_stop(K, factor, p, k)):
+            reason = "neutral-mode"
+            break
+        found = run.line_search(K, factor, p, step, slope, k)
         # the factor is not kept into the next iteration: with the rejected tries of a raised
-        # shift, three factors alive at once overflow the analysis' two slots, and each overflow
-        # is a new symbolic analysis (measured: one per Newton iteration sliding off a saddle)
+        # shift, three factors alive at once overflow the analysis' two slots (a new analysis)
         factor = None
-        if alpha < min_alpha:
-            stagnated = True
-            break
-        decrement = -0.5 * slope    # the quadratic model's E(y) - E(y*): unshifted, the gap
-        decrease = energy - e_try
-        y, g, energy = y_try, g_try, e_try
-        res, res_old = np.linalg.norm(g) / ref, res
-        record(k, alpha)
-        shift_used = mu
-        if not raised:
-            mu = mu / 10.0 if shift_rule == "decade" else mu * min(10.0, res / res_old)
-            mu = mu if mu >= mu_min else 0.0
-        if shift_used == 0.0 and alpha == 1.0 and step <= stol and res <= rtol_stagnation:
-            break
-        round_off = flat_tol * max(1.0, abs(energy))
-        damped = shift_used == 0.0 and alpha < 1.0 and res <= rtol_stagnation
-        flat_steps = flat_steps + 1 if damped and decrease <= round_off else 0
-        if damped and (decrement <= round_off or flat_steps >= 3):
-            stagnated = True
+        reason = "no-descent" if found is None else run.accept(found, raised, k)
+        if reason is not None:
             break
     else:
-        if not res <= rtol:                  # (NaN fails this too)
-            raise NewtonFailure(f"newton: no convergence in {max_iter} iterations (scaled "
-                                f"residual {res:.3e} > rtol {rtol:g})", y, history)
-    if stagnated is True and not res <= rtol:
+        if not run.res <= opts.rtol:                  # (NaN fails this too)
+            raise run.fail(f"no convergence in {opts.max_iter} iterations (scaled residual "
+                           f"{run.res:.3e} > rtol {opts.rtol:g})", "max-iter")
+    if reason not in (None, "neutral-mode", "step-stagnation") and not run.res <= opts.rtol:
         log.info("newton: stopped at residual %.2e (rtol %g): the energy is stationary to its "
-                 "round-off along the damped step", res, rtol)
-    log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps", factorizations, reused)
-    return NewtonResult(state=y, iterations=len(history) - 1, residual=res, energy=energy,
-                        history=history, factorizations=factorizations)
+                 "round-off along the damped step", run.res, opts.rtol)
+    log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps", run.factorizations,
+              run.reused)
+    return NewtonResult(state=run.y, iterations=len(run.history) - 1, residual=run.res,
+                        energy=run.energy, history=run.history,
+                        factorizations=run.factorizations,
+                        stop_reason="converged" if reason is None or run.res <= opts.rtol
+                        else reason)

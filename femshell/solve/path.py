@@ -4,6 +4,7 @@ The paper's protocol is "pressurize, then indent": the unstressed cap is inflate
 full pressure, then the indenter moves by ``delta`` relative to the inflated state.
 """
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -12,9 +13,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from femshell.fem.model import EquilibriumProblem
-from femshell.solve.newton import RTOL_STAGNATION, NewtonFailure, newton
+from femshell.options import NewtonOptions, StepControl
+from femshell.solve.newton import NewtonFailure, newton
+from femshell.solve.newton import newton_options as newton_options_of
+from femshell.solve.pending import PendingAttempt
 
-__all__ = ["PressurizedState", "pressurize", "PathFailure", "indenter_dofs", "indent"]
+__all__ = ["PathFailure", "PendingAttempt", "PressurizedState", "indent", "indenter_dofs",
+           "next_step", "pressurize", "step_control", "tangent_predictor"]
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +56,7 @@ def pressurize(model, constraints, pressure_steps=2, y0=None, on_step=None, **ne
         Usually ``model.clamped_edge()``.
     pressure_steps : int or sequence of float, default 2
         Number of equal load steps, or the increasing load factors themselves (ending at 1).
-        (Measured: one step from rest converges in 6 Newton iterations at tau = 188 and 1888 on
-        a cap of radius 14.97; the default 2 is a margin.)
+        (One step from rest converges in a few iterations; the default 2 is a margin.)
     y0 : ndarray, shape (m,), optional
         Initial free unknowns (default: the unstressed cap, ``y = 0``).
     on_step : callable, optional
@@ -120,8 +124,8 @@ def indenter_dofs(model, kind="point", punch_radius=None):
     values, Morley's edge normal derivatives, Argyris' vertex gradients and Hessians and edge
     normal derivatives; at the rim only value and slope (the curvature jumps at a contact edge)
     -- so that under a rigid flat punch the shell keeps the shape of the pressurized state,
-    shifted by ``-δ``: ``W = W_p - δ``, ``∇W = ∇W_p`` on ``ρ <= a``, as the 1D solver imposes.  The mesh has a ring at exactly ``a``,
-    so the punch is a union of whole elements.  ``U`` stays free (frictionless contact).
+    shifted by ``-δ``: ``W = W_p - δ``, ``∇W = ∇W_p`` on ``ρ <= a``, as the 1D solver imposes.
+    The mesh has a ring at exactly ``a``, so the punch is a union of whole elements.  ``U`` stays free (frictionless contact).
 
     Returns
     -------
@@ -164,9 +168,9 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
 
     With ``R(x) = 0``, the admissible state ``x_g = x_D + Z y(x)`` (new prescribed values, old free
     unknowns) has the linearized residual ``K (x_g - x)``; the predictor is
-    ``x_g + Z dy`` with ``(Zᵀ K Z) dy = -Zᵀ K (x_g - x)`` (the Euler step of the path).  Starting the
-    first indentation step from the pressurized state this way avoids a spike at the indenter
-    that the damped Newton would have to smooth out over many short steps.
+    ``x_g + Z dy`` with ``(Zᵀ K Z) dy = -Zᵀ K (x_g - x)`` (the Euler step of the path).  Starting
+    the first indentation step from the pressurized state this way avoids a spike at the
+    indenter that the damped Newton would have to smooth out over many short steps.
 
     Parameters
     ----------
@@ -179,9 +183,8 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
         stability check's): then the predictor costs one solve.
     neutral : bool, default False
         Remove from ``dy`` its component along a nearly neutral mode of ``K_y``
-        (:func:`femshell.solve.stability.without_neutral_mode`: a wrinkle pattern's rotation).
-        Measured on the default scene's wrinkled steps 4 -> 4.51 -> 5: from this predictor 7
-        Newton iterations each, from the secant 10 and 16.
+        (:func:`femshell.solve.stability.without_neutral_mode`: a wrinkle pattern's rotation),
+        which would carry the predictor far past where the state is linear in ``δ``.
     """
     from femshell.solve.linalg import factorize
 
@@ -205,43 +208,221 @@ def tangent_predictor(model, constraints, x, tangent=None, neutral=False):
     return x_g + constraints.Z @ dy
 
 
-#: A step that converged in at most this many Newton iterations is followed by a 1.5x longer one.
-#: On the wrinkled branch short steps still cost 5 (benchmarks/bench_wrinkled_steps.py, default cap
-#: at delta = 6.376: h = 0.125 -> 5 iterations, 56 factorizations per unit delta; h = 0.25 -> 8, 40),
-#: so after a pattern change the steps stay short (paper-tau188-d15: 0.08-0.13 from delta = 10.85 on,
-#: most at 5 iterations).  5 instead of 4, measured on that run from delta = 11.26 to 15: 17 steps,
-#: 125 Newton iterations, 142 factorizations instead of 27, 144, 171 -- but it ended in another
-#: wrinkled minimum (energy 97.111 against 91.653, force 29.337 against 28.961 at delta = 15): the
-#: step length picks the branch, so 4 stays until the two states are understood.  A step stopped on
-#: round-off stagnation counts its settled iterations (:meth:`femshell.solve.newton.NewtonResult.settled`):
-#: paper-tau944-d5 past delta = 3.82 settled after 1-2 iterations and crawled 6-8 more at residuals of
-#: 2-8e-7 to the stagnation stop, so counted by all of them its step stayed at 0.0124 (0.0124 per
-#: 155 s); counted by the settled ones it grew to 0.094 by delta = 4.06, and 3.890 -> 4.364 took 9
-#: steps, 1885 s (0.25 per 1000 s against 0.08), a minimum at every step.
-FAST_ITERATIONS = 4
+_CONTROL = StepControl()
+_NEWTON_FIELDS = {f.name for f in dataclasses.fields(NewtonOptions)}
+#: :attr:`femshell.options.StepControl.fast_iterations`'s default
+FAST_ITERATIONS = _CONTROL.fast_iterations
+#: :attr:`femshell.options.StepControl.first_attempt_max_iter`'s default
+STEP_MAX_ITERATIONS = _CONTROL.first_attempt_max_iter
 
-#: With a follower, a step's first attempt gives up after this many Newton iterations (the scene's
-#: [solver] max_iter, 100 in the paper scenes, still bounds the retries from the same state and the
-#: follower's own slides off saddles).  Measured: the longest converged wrinkled steps took 31
-#: (paper-tau188-d33 at delta = 5.51) and 32 with a kick (paper-tau944-d5 at 2.93); a step that
-#: had not converged by 40 did not by 100 either (paper-tau944-d5, 3.27 -> 3.5: residual 7.2e-5
-#: after 100 iterations, 24 min at 1.3M dofs, then halved) -- the 60 iterations past 40 are saved.
-STEP_MAX_ITERATIONS = 40
+
+def next_step(taken, planned, iterations, settled, converged, on_target, control,
+              switched_back=None):
+    r"""The step length after a converged step, from what the step cost.
+
+    Parameters
+    ----------
+    taken : float
+        The step just taken in ``δ``.
+    planned : float
+        The step that was planned (``taken`` may be shorter: it landed on a target depth).
+    iterations, settled : int
+        Its Newton iterations, and those until its residual stayed below ``rtol_stagnation``
+        (:meth:`femshell.solve.newton.NewtonResult.settled`).
+    converged : bool
+        Its residual reached ``rtol``: then it costs ``iterations``, else (a step stopped on
+        round-off stagnation) ``settled`` -- the rest only wandered at the round-off floor.
+    on_target : bool
+        It landed on a target depth: the next step keeps at least ``planned``.
+    control : femshell.options.StepControl
+    switched_back : float, optional
+        How far the follower went back to leave the branch (a branch switch): the next step is
+        then short, ``switch_fraction`` of that, in ``[switch_floor, 1] x initial_step``, while
+        the wrinkles grow from ~0.
+
+    Returns
+    -------
+    float
+        ``growth x taken`` (at most ``max_step``) after a fast step (cost <= ``fast_iterations``),
+        ``shrink x taken`` after a slow one (cost > ``slow_iterations``), else ``taken``; at
+        least ``min_step``.
+    """
+    cost = iterations if converged else settled
+    if cost <= control.fast_iterations:
+        step = min(control.max_step, control.growth * taken)
+    else:
+        step = control.shrink * taken if cost > control.slow_iterations else taken
+    step = max(step if not on_target else max(planned, step), control.min_step)
+    if switched_back is not None:
+        step = max(min(control.initial_step, max(control.switch_fraction * switched_back,
+                                                 control.switch_floor * control.initial_step)),
+                   control.min_step)
+    return step
+
+
+def step_control(control=None, initial_step=None, min_step=None, max_step=None) -> StepControl:
+    """``control`` (default :class:`~femshell.options.StepControl`) with the step lengths given
+    replaced."""
+    given = dict(initial_step=initial_step, min_step=min_step, max_step=max_step)
+    given = {k: float(v) for k, v in given.items() if v is not None}
+    control = _CONTROL if control is None else control
+    return dataclasses.replace(control, **given) if given else control
+
+
+def _resume_point(start):
+    """Where ``indent``'s ``start`` record resumes: ``(delta, x, step, prev, pending, path)`` --
+    the converged depth and state, the next step, the ``(delta, x)`` before (None: the next
+    predictor is the tangent one), the :class:`PendingAttempt` since then (or None), and the
+    path's count of failed attempts since then (``retry_from``: the depth whose capped first
+    attempt failed)."""
+    delta, x, step = float(start["delta"]), start["state"], float(start["step"])
+    prev = None
+    if start.get("previous_state") is not None:
+        prev = (float(start["previous_delta"]), start["previous_state"])
+    pending = start.get("pending")
+    path = dict(retry_from=None, failed=0, failed_s=0.0)
+    if pending is None:
+        return delta, x, step, prev, None, path
+    pending = PendingAttempt.from_record(pending)   # resumed after a failed attempt / in a retry
+    path.update(failed=pending.failed_attempts, failed_s=pending.failed_wall_s,
+                retry_from=delta if pending.retry else None)
+    log.info("resume: %s from delta = %g after %d failed attempt(s)%s",
+             "a retry" if pending.retry else "the halved step", delta, pending.failed_attempts,
+             f", {pending.done} iterations into its slide" if pending.done else "")
+    return delta, x, pending.step, prev, pending, path
+
+
+@dataclass
+class _Attempt:
+    """One attempt at a step from the converged ``delta`` to ``d_new``: its planned ``step``,
+    the failed attempts before it (``failed``, ``failed_s``), and when it resumes an
+    interrupted one, the slide's ``resume`` or the escape's checkpoint ``escape``."""
+
+    delta: float
+    step: float
+    d_new: float
+    failed: int
+    failed_s: float
+    spent: float = 0.0
+    resume: dict | None = None
+    escape: dict | None = None
+    t0: float = 0.0
+    retry: bool = False
+
+    def pending(self, **fields) -> PendingAttempt:
+        """The pending record of this attempt (``fields``: the checkpoint's)."""
+        return PendingAttempt(delta=self.delta, step=self.step, failed_attempts=self.failed,
+                              failed_wall_s=self.failed_s, **fields)
+
+
+def _planned(delta, step, target, pending, control):
+    """The attempt from ``delta`` by ``step`` towards ``target`` (not leaving a sliver before
+    it), or the interrupted one ``pending`` records (its target: the same float)."""
+    d_new = min(delta + step, target)
+    if target - d_new < control.sliver * step:       # do not leave a sliver before the target
+        d_new = target
+    attempt = _Attempt(delta, step, d_new, 0, 0.0)
+    if pending is not None and pending.target is not None:
+        attempt.d_new, attempt.spent = float(pending.target), float(pending.attempt_s)
+        if pending.escape is not None:   # the step converged; its saddle's escape ran
+            attempt.escape = dict(pending.escape, state=pending.state,
+                                  kept_state=pending.kept_state, step_state=pending.step_state)
+        else:
+            attempt.resume = dict(done=int(pending.done),
+                                  start_energy=float(pending.start_energy))
+    return attempt
+
+
+def _predictor(model, cons, attempt, x, prev, pending, predict):
+    """The attempt's initial guess: an escape's solved step, a pending state (a checkpoint, a
+    failed slide's last state), the follower's ``predict`` (near-threshold normal form), else
+    the tangent predictor from the converged state ``x`` when there is no ``prev``-ious one,
+    else the secant through the two."""
+    if attempt.escape is not None:
+        return attempt.escape["step_state"]       # (not solved again)
+    if pending is not None and pending.state is not None:
+        return pending.state
+    d_new, delta = attempt.d_new, attempt.delta
+    guess = None if predict is None else predict(d_new, delta, x, cons)
+    if guess is None and prev is None:
+        guess = tangent_predictor(model, cons, x)
+    elif guess is None:
+        guess = x + (x - prev[1]) * (d_new - delta) / (delta - prev[0])
+    return guess
+
+
+def _attempt_options(newton_options, attempt, capped, control, on_pending):
+    """The Newton options of an attempt: with a follower, a first attempt's ``max_iter`` capped
+    at ``first_attempt_max_iter``; a retry gets the full ``max_iter``, its slide's ``resume``
+    point and checkpoints (``on_chunk``: a retry's :class:`PendingAttempt`)."""
+    options = newton_options
+    if capped and not attempt.retry:
+        options = dict(newton_options, max_iter=control.first_attempt_max_iter)
+    if attempt.retry and attempt.resume is not None:
+        options = dict(options, resume=attempt.resume)
+    if attempt.retry and on_pending is not None:
+        def checkpoint(xc, done, e0):
+            on_pending(attempt.pending(retry=True, target=attempt.d_new, state=xc, done=done,
+                                       start_energy=e0,
+                                       attempt_s=time.perf_counter() - attempt.t0))
+
+        options = dict(options, on_chunk=checkpoint)
+    return options
+
+
+def _solved(model, cons, guess, attempt, follower, options, newton_options, opts):
+    """Solve the attempt: ``(x, iterations, residual, energy, settled, stop_reason)``, by the
+    follower (``stop_reason`` if its ``solve`` returns one, else None), by damped Newton, or --
+    for an interrupted escape -- from the numbers of the solve before the interruption."""
+    if attempt.escape is not None:
+        solved = attempt.escape["newton"]
+        return (attempt.escape["step_state"], *(solved[k] for k in (
+            "iterations", "residual", "energy", "settled")), solved.get("stop_reason"))
+    if follower is not None:
+        out = tuple(follower.solve(cons, guess, retry=attempt.retry, **options))
+        return out if len(out) == 6 else (*out, None)
+    result = newton(EquilibriumProblem(model, cons), cons.restrict(guess), **newton_options)
+    return (cons.expand(result.state), result.iterations, result.residual, result.energy,
+            result.settled(opts.rtol_stagnation), result.stop_reason)
+
+
+def _followed(follower, cons, attempt, solved, on_pending):
+    """The follower's ``after_step`` on the attempt's solution: ``(x_kept, columns, kicked,
+    energy, iterations, switched)`` -- the state to keep, the record's columns, whether a
+    saddle was perturbed, the step's energy and iterations with the escape's, the depth of a
+    branch switch (or None).  Its escape checkpoints go to ``on_pending``."""
+    x_new, iterations, residual, energy, settled, _ = solved
+    kw = {} if attempt.escape is None else dict(resume=attempt.escape)
+    if on_pending is not None:
+        newton_numbers = dict(iterations=iterations, residual=residual, energy=energy,
+                              settled=settled)
+
+        def escape_checkpoint(chunk):
+            chunk = dict(chunk)
+            on_pending(attempt.pending(retry=False, target=attempt.d_new,
+                                       state=chunk.pop("state"), kept_state=chunk.pop("kept_state"),
+                                       step_state=x_new, escape=dict(chunk, newton=newton_numbers),
+                                       attempt_s=time.perf_counter() - attempt.t0))
+
+        kw["on_chunk"] = escape_checkpoint
+    x_kept, extra = follower.after_step(cons, attempt.d_new, x_new, **kw)
+    energy = extra.pop("energy", energy)
+    iterations = iterations + extra.pop("extra_iterations", 0)
+    switched = extra.pop("switched_delta", None)
+    return x_kept, extra, x_kept is not x_new, energy, iterations, switched
 
 
 def indent(model, constraints, pressurized_state, depths, kind="point", punch_radius=None,
-           initial_step=0.25, min_step=1e-4, max_step=1.0, start=None, on_step=None,
-           follower=None, on_pending=None, **newton_options):
+           initial_step=None, min_step=None, max_step=None, start=None, on_step=None,
+           follower=None, on_pending=None, control=None, **newton_options):
     r"""Indent the pressurized cap by ``δ`` in adaptive steps, saving the states at ``depths``.
 
     Each step prescribes the indenter's ``W`` values ``x_p - δ s`` (``x_p`` the pressurized state),
-    predicts the new state by the secant through the last two converged states, and solves by damped
-    Newton. The step grows by 1.5x after a fast convergence (at most :data:`FAST_ITERATIONS` Newton
-    iterations), shrinks by 0.7x after a slow one (> 10), and halves on a failure (a step stopped on
-    round-off stagnation counts the iterations until its residual stayed below ``rtol_stagnation``,
-    :meth:`femshell.solve.newton.NewtonResult.settled`); below ``min_step`` the path stops with
-    :class:`PathFailure`. With a ``follower``, a step's first attempt stops after
-    :data:`STEP_MAX_ITERATIONS` iterations and the retries from the same state get ``max_iter``.
+    predicts the new state (:func:`_predictor`: tangent, then secant) and solves by damped
+    Newton.  The next step's length follows from what the step cost (:func:`next_step`); a
+    failed attempt is retried with ``failure_cut`` of its step, and below ``min_step`` the path
+    stops with :class:`PathFailure`.  With a ``follower``, a step's first attempt stops after
+    ``first_attempt_max_iter`` iterations and the retries from the same state get ``max_iter``.
     Each target depth is landed on exactly.
 
     Parameters
@@ -254,43 +435,45 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
         Increasing indentation depths ``δ`` at which results are saved.
     kind, punch_radius
         Indenter (see :func:`indenter_dofs`).
-    initial_step, min_step, max_step : float
-        Step control in ``δ``.
+    initial_step, min_step, max_step : float, optional
+        Step lengths in ``δ``, replacing ``control``'s.
     start : dict, optional
         Resume point: ``{"delta", "state", "previous_delta", "previous_state", "step"}``, and
-        ``"pending"``: the last ``on_pending`` record from that state.
+        ``"pending"``: the last ``on_pending`` record from that state (a
+        :class:`~femshell.solve.pending.PendingAttempt` or a dict of its fields).
     on_step : callable, optional
         Called after each converged step as ``on_step(record, x)`` with the record
-        (``stage, delta, force, energy, newton_iterations, settled_iterations, residual, wall_s,
-        saved, next_step``;
-        after failed attempts also ``failed_attempts`` and their ``failed_wall_s``, which
-        ``wall_s`` -- the converged attempt's -- leaves out).
+        (``stage, delta, force, energy, newton_iterations, settled_iterations, residual,
+        stop_reason, wall_s, saved, next_step``; after failed attempts also
+        ``failed_attempts`` and their ``failed_wall_s``, which ``wall_s`` -- the converged
+        attempt's -- leaves out).  ``stop_reason``: the Newton rule that ended the step
+        (:attr:`femshell.solve.newton.NewtonResult.stop_reason`), None where the follower
+        does not say.
     follower : object, optional
         Follows the path past instabilities (:class:`femshell.wrinkling.BranchFollower`): its
         ``solve(cons, guess, retry=False, **newton_options)`` returns ``(x, iterations, residual,
-        energy, settled)`` for each step, instead of damped Newton (``retry``: the attempt is a
-        retry from the same state after a capped first attempt failed; ``settled``:
-        :meth:`femshell.solve.newton.NewtonResult.settled`), and ``after_step(cons, delta, x)`` returns
-        the state to keep -- ``x`` itself, or the minimum reached from it after perturbing a saddle
-        -- and the columns it adds to the record (its ``energy`` and ``extra_iterations`` update the
-        step's). After a perturbed step the next predictor is the tangent one (a secant through a
-        branch switch would extrapolate the jump), unless its optional ``predict(delta_new, delta,
-        x, cons)`` returns a predictor (None: the path's own).  A retry's ``solve`` also gets
-        ``on_chunk(x, done, start_energy)`` (its checkpoints) and ``resume`` (see ``on_pending``).
+        energy, settled)``, optionally with a sixth, the ``stop_reason``, for each step, instead
+        of damped Newton (``retry``: the attempt is a retry from the same state after a capped
+        first attempt failed; ``settled``: :meth:`femshell.solve.newton.NewtonResult.settled`),
+        and ``after_step(cons, delta, x)`` returns the state to keep -- ``x`` itself, or the
+        minimum reached from it after perturbing a saddle -- and the columns it adds to the
+        record (its ``energy`` and ``extra_iterations`` update the step's; ``switched_delta``:
+        it left the branch at that shallower depth). After a perturbed step the next predictor is
+        the tangent one (a secant through a branch switch would extrapolate the jump), unless
+        its optional ``predict(delta_new, delta, x, cons)`` returns a predictor (None: the
+        path's own).  A retry's ``solve`` also gets ``on_chunk(x, done, start_energy)`` (its
+        checkpoints) and ``resume`` (see ``on_pending``).
     on_pending : callable, optional
-        Work since the last converged step, for a resumed run not to lose it: called as
-        ``on_pending(record)`` after a failed attempt (``record``: ``delta`` it started from, the
-        halved ``step``, ``retry``: the next attempt is a retry, ``state``: its predictor when a
-        failed slide left one (:attr:`femshell.wrinkling.BranchFollower.carried`), else None,
-        ``failed_attempts``, ``failed_wall_s``) and at each checkpoint of a retry (also
-        ``target``, the attempt's depth, ``state`` and ``done``, ``start_energy``: the
-        slide's, ``attempt_s``: its time so far), and at each checkpoint of the follower's
-        escape from a converged step's saddle (``after_step(..., on_chunk=)``: ``target``,
-        ``step_state``, the step's solution, ``escape``: the follower's checkpoint with
-        ``newton``, the step's ``iterations, residual, energy, settled``, and its arrays
-        ``state``, ``kept_state``).  With ``start["pending"]`` = that record the path continues
-        there (an escape's step is not solved again: ``after_step(..., resume=)``): the same
-        attempts follow as without the interruption.
+        Work since the last converged step, for a resumed run not to lose it: called with a
+        :class:`~femshell.solve.pending.PendingAttempt` after a failed attempt, at each
+        checkpoint of a retry, and at each checkpoint of the follower's escape from a converged
+        step's saddle (``after_step(..., on_chunk=)``).  With ``start["pending"]`` = that record
+        the path continues there (an escape's step is not solved again:
+        ``after_step(..., resume=)``): the same attempts follow as without the interruption.
+    control : femshell.options.StepControl, optional
+        The step-length rules (default ``StepControl()``).
+    **newton_options
+        Fields of :class:`femshell.options.NewtonOptions` for each step's solve.
 
     Returns
     -------
@@ -300,155 +483,50 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
     depths = [float(d) for d in depths]
     if any(b <= a for a, b in zip(depths, depths[1:])) or (depths and depths[0] <= 0):
         raise ValueError(f"depths={depths} must be positive and strictly increasing")
+    control = step_control(control, initial_step, min_step, max_step)
+    opts = newton_options_of(newton_options.get("options"), **{
+        k: v for k, v in newton_options.items() if k in _NEWTON_FIELDS})
     dofs, s = indenter_dofs(model, kind, punch_radius)
     x_p = np.asarray(pressurized_state, dtype=float)
     base, shift = x_p[dofs], s[dofs]
-
     prescribed = constraints.with_prescribed(dofs, base)   # one Z for the whole path
-
-    def admissible(delta):
-        return prescribed.with_values(dofs, base - delta * shift)
-
-    delta, x, step = 0.0, x_p, float(initial_step)
-    prev = None  # (delta, x) of the step before
-    if start is not None:
-        delta, x, step = float(start["delta"]), start["state"], float(start["step"])
-        if start.get("previous_state") is not None:
-            prev = (float(start["previous_delta"]), start["previous_state"])
+    start = dict(delta=0.0, state=x_p, step=control.initial_step) if start is None else start
+    delta, x, step, prev, pending, path = _resume_point(start)
+    capped = follower is not None and opts.max_iter > control.first_attempt_max_iter
     targets = [d for d in depths if d > delta + 1e-12]
-    saved = []
-    predict = getattr(follower, "predict", None)
-    capped = follower is not None and newton_options.get("max_iter", 50) > STEP_MAX_ITERATIONS
-    retry_from = None                         # a capped attempt failed from this depth
-    failed, failed_s = 0, 0.0                 # failed attempts since the last converged step
-    pending = None if start is None else start.get("pending")
-    if pending is not None:                   # resumed after a failed attempt / in a retry
-        step, failed, failed_s = float(pending["step"]), int(pending["failed_attempts"]), \
-            float(pending["failed_wall_s"])
-        retry_from = delta if pending["retry"] else None
-        log.info("resume: %s from delta = %g after %d failed attempt(s)%s",
-                 "a retry" if pending["retry"] else "the halved step", delta, failed,
-                 f", {int(pending['done'])} iterations into its slide" if pending.get("done")
-                 else "")
+    saved, predict = [], getattr(follower, "predict", None)
     while targets:
         target = targets[0]
-        d_new = min(delta + step, target)
-        if target - d_new < 0.5 * step:       # do not leave a sliver before the target
-            d_new = target
-        resume, spent, escape = None, 0.0, None
-        if pending is not None and pending.get("target") is not None:
-            d_new = float(pending["target"])   # (not recomputed: the same float)
-            spent = float(pending["attempt_s"])
-            if pending.get("escape") is not None:   # the step converged; its saddle's escape ran
-                escape = dict(pending["escape"], state=pending["state"],
-                              kept_state=pending.get("kept_state"),
-                              step_state=pending["step_state"])
-            else:
-                resume = dict(done=int(pending["done"]),
-                              start_energy=float(pending["start_energy"]))
-        cons = admissible(d_new)
-        if escape is not None:
-            guess = escape["step_state"]        # (not solved again)
-        elif pending is not None and pending.get("state") is not None:
-            guess = pending["state"]           # a checkpoint, or a failed slide's last state
-        else:
-            # the follower's predictor (near-threshold normal form), else the path's own
-            guess = None if predict is None else predict(d_new, delta, x, cons)
-        if guess is None and prev is None:     # tangent predictor from the converged state
-            guess = tangent_predictor(model, cons, x)
-        elif guess is None:                    # secant predictor in the global state
-            guess = x + (x - prev[1]) * (d_new - delta) / (delta - prev[0])
+        attempt = _planned(delta, step, target, pending, control)
+        attempt.failed, attempt.failed_s = path["failed"], path["failed_s"]
+        cons = prescribed.with_values(dofs, base - attempt.d_new * shift)
+        guess = _predictor(model, cons, attempt, x, prev, pending, predict)
         pending = None
-        t0 = time.perf_counter() - spent       # (a resumed attempt: its time before, too)
-        options = newton_options
-        retry = capped and retry_from == delta   # the same state again, after a capped failure
-        if capped and not retry:
-            options = dict(newton_options, max_iter=STEP_MAX_ITERATIONS)
-        if retry and resume is not None:
-            options = dict(options, resume=resume)
-        if retry and on_pending is not None:
-            def checkpoint(xc, done, e0, delta=delta, step=step, d_new=d_new, t0=t0,
-                           failed=failed, failed_s=failed_s):
-                on_pending(dict(delta=delta, step=step, retry=True, target=d_new, state=xc,
-                                done=done, start_energy=e0, attempt_s=time.perf_counter() - t0,
-                                failed_attempts=failed, failed_wall_s=failed_s))
-
-            options = dict(options, on_chunk=checkpoint)
+        attempt.t0 = time.perf_counter() - attempt.spent   # (a resumed attempt: its time before)
+        attempt.retry = capped and path["retry_from"] == delta   # again, after a capped failure
+        options = _attempt_options(newton_options, attempt, capped, control, on_pending)
         try:
-            if escape is not None:             # solved before the interruption
-                x_new = escape["step_state"]
-                iterations, residual, energy, settled = (escape["newton"][k] for k in (
-                    "iterations", "residual", "energy", "settled"))
-            elif follower is None:
-                result = newton(EquilibriumProblem(model, cons), cons.restrict(guess),
-                                **newton_options)
-                x_new, iterations = cons.expand(result.state), result.iterations
-                residual, energy = result.residual, result.energy
-                settled = result.settled(newton_options.get("rtol_stagnation", RTOL_STAGNATION))
-            else:
-                x_new, iterations, residual, energy, settled = follower.solve(
-                    cons, guess, retry=retry, **options)
+            solved = _solved(model, cons, guess, attempt, follower, options, newton_options, opts)
         except NewtonFailure as err:
-            failed, failed_s = failed + 1, failed_s + time.perf_counter() - t0
-            if capped and not retry:
-                retry_from = delta             # the retries get the full max_iter
-            step = 0.5 * (d_new - delta)
-            log.warning("indent: step to delta = %.6g failed (%s); halving the step to %.3g",
-                        d_new, err, step)
-            if on_pending is not None:
-                on_pending(dict(delta=delta, step=step, retry=retry_from == delta,
-                                state=getattr(follower, "carried", None), failed_attempts=failed,
-                                failed_wall_s=failed_s))
-            if step < min_step:
-                raise PathFailure(
-                    f"indentation stopped at delta = {delta:.6g}: the step to {d_new:.6g} did not "
-                    f"converge and the step {step:.3g} fell below min_step = {min_step:g}; every "
-                    "converged step is saved. Try a smaller [solver] min_step or initial_step, "
-                    "more [solver] max_iter, or a finer mesh", state=x, delta=delta) from err
+            step = _failed_attempt(attempt, err, path, capped, follower, on_pending, control, x)
             continue
-        extra, kicked, switched = {}, False, None
+        x_new, iterations, residual, energy, settled, stop_reason = solved
+        extra, kicked, switched, d_new, total = {}, False, None, attempt.d_new, iterations
         if follower is not None:
-            kw = {} if escape is None else dict(resume=escape)
-            if on_pending is not None:
-                def escape_checkpoint(chunk, delta=delta, step=step, d_new=d_new, t0=t0,
-                                      failed=failed, failed_s=failed_s, x_step=x_new,
-                                      solved=dict(iterations=iterations, residual=residual,
-                                                  energy=energy, settled=settled)):
-                    chunk = dict(chunk)
-                    on_pending(dict(delta=delta, step=step, retry=False, target=d_new,
-                                    state=chunk.pop("state"), kept_state=chunk.pop("kept_state"),
-                                    step_state=x_step, escape=dict(chunk, newton=solved),
-                                    attempt_s=time.perf_counter() - t0, failed_attempts=failed,
-                                    failed_wall_s=failed_s))
-
-                kw["on_chunk"] = escape_checkpoint
-            x_kept, extra = follower.after_step(cons, d_new, x_new, **kw)
-            kicked = x_kept is not x_new
-            x_new = x_kept
-            energy = extra.pop("energy", energy)
-            iterations_total = iterations + extra.pop("extra_iterations", 0)
-            switched = extra.pop("switched_delta", None)
-            if switched is not None:   # the follower left the branch at a shallower depth
-                switched_from, d_new = d_new, switched
-        else:
-            iterations_total = iterations
+            x_new, extra, kicked, energy, total, switched = _followed(
+                follower, cons, attempt, solved, on_pending)
+        if switched is not None:   # the follower left the branch at a shallower depth
+            d_new = switched
         record = dict(stage="indent", delta=d_new, force=model.reaction_force(x_new, s),
-                      energy=energy, newton_iterations=iterations_total,
-                      settled_iterations=settled, residual=residual,
-                      wall_s=time.perf_counter() - t0, saved=d_new == target, **extra)
-        if failed:                     # their time is not in wall_s (the converged attempt's)
-            record.update(failed_attempts=failed, failed_wall_s=failed_s)
-            failed, failed_s = 0, 0.0
-        # a step stopped on round-off stagnation is timed by the iterations it took to get there
-        cost = iterations if residual <= newton_options.get("rtol", 1e-9) else settled
-        grown = cost <= FAST_ITERATIONS
-        slow = cost > 10
-        taken = d_new - delta
-        next_step = min(max_step, 1.5 * taken) if grown else (0.7 * taken if slow else taken)
-        step = max(next_step if d_new != target else max(step, next_step), min_step)
-        if switched is not None:       # short steps while the wrinkles grow from ~0
-            step = max(min(initial_step, max(0.25 * (switched_from - switched),
-                                             0.1 * initial_step)), min_step)
+                      energy=energy, newton_iterations=total, settled_iterations=settled,
+                      residual=residual, stop_reason=stop_reason,
+                      wall_s=time.perf_counter() - attempt.t0, saved=d_new == target, **extra)
+        if path["failed"]:             # their time is not in wall_s (the converged attempt's)
+            record.update(failed_attempts=path["failed"], failed_wall_s=path["failed_s"])
+            path.update(failed=0, failed_s=0.0)
+        step = next_step(d_new - delta, step, iterations, settled, residual <= opts.rtol,
+                         d_new == target, control, switched_back=None if switched is None
+                         else attempt.d_new - switched)
         record["next_step"] = step
         prev, delta, x = (None if kicked else (delta, x)), d_new, x_new
         log.info("indent: delta %.5g  force %.8g  newton %d  residual %.1e  %.2f s%s",
@@ -460,3 +538,28 @@ def indent(model, constraints, pressurized_state, depths, kind="point", punch_ra
             saved.append((record, x))
             targets.pop(0)
     return saved
+
+
+def _failed_attempt(attempt, err, path, capped, follower, on_pending, control, x):
+    """After a failed attempt: count it, mark a capped first attempt's depth for the retries,
+    cut the step (``failure_cut``), keep the pending record; returns the new step, or raises
+    :class:`PathFailure` below ``min_step``."""
+    delta, d_new = attempt.delta, attempt.d_new
+    path["failed"] += 1
+    path["failed_s"] = path["failed_s"] + time.perf_counter() - attempt.t0
+    if capped and not attempt.retry:
+        path["retry_from"] = delta             # the retries get the full max_iter
+    step = control.failure_cut * (d_new - delta)
+    log.warning("indent: step to delta = %.6g failed (%s); halving the step to %.3g",
+                d_new, err, step)
+    if on_pending is not None:
+        on_pending(PendingAttempt(delta=delta, step=step, retry=path["retry_from"] == delta,
+                                  state=getattr(follower, "carried", None),
+                                  failed_attempts=path["failed"], failed_wall_s=path["failed_s"]))
+    if step < control.min_step:
+        raise PathFailure(
+            f"indentation stopped at delta = {delta:.6g}: the step to {d_new:.6g} did not "
+            f"converge and the step {step:.3g} fell below min_step = {control.min_step:g}; every "
+            "converged step is saved. Try a smaller [solver] min_step or initial_step, "
+            "more [solver] max_iter, or a finer mesh", state=x, delta=delta) from err
+    return step

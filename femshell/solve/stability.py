@@ -112,8 +112,7 @@ def lowest_eigenpairs(K, k: int = 4, shift: float | None = None, tol: float = 1e
     op = spla.LinearOperator((m, m), matvec=factor.solve, dtype=float)
     rng = np.random.default_rng(0)  # a fixed start vector: reproducible modes
     # a Lanczos basis of 3k + 6 (scipy's default is 2k + 1, at least 20): the modes near zero
-    # converge in the first sweep, and each basis vector costs a solve (measured on the default
-    # scene's wrinkled tangent, k = 2: 13 solves instead of 21, the same eigenvalues to 1e-9)
+    # converge in the first sweep, and each basis vector costs a solve
     ncv = min(m - 1, max(3 * k + 6, 10))
     vals, vecs = spla.eigsh(K, k=k, M=D, sigma=sigma, which="LM", OPinv=op, tol=tol,
                             ncv=ncv, v0=rng.standard_normal(m))
@@ -132,9 +131,7 @@ def nearest_eigenpair(K, factor, iterations: int = 6, rtol: float = 1e-2, seed: 
     ``D^{-1/2} K D^{-1/2}``; Parlett, *The Symmetric Eigenvalue Problem*, thm. 4.5.1).  The
     bound holds whatever the accuracy of the solves, since it is computed with ``K``.  Where the
     factorization is already there (the inertia of a stability check), this costs a few solves
-    instead of a shift-invert Lanczos with a factorization of its own (measured on the default
-    scene's wrinkled state at δ = 3: ``ρ = -1.4017e-13``, ``β = 3.4e-16`` after 2 solves,
-    0.6 s; ``eigsh`` gave the same ``-1.4017e-13`` in 12.9 s, load 3 on 2 cores).
+    instead of a shift-invert Lanczos with a factorization of its own.
 
     Parameters
     ----------
@@ -179,9 +176,8 @@ def nearest_eigenpair(K, factor, iterations: int = 6, rtol: float = 1e-2, seed: 
 
 NEUTRAL_MODE = 1e-8
 """Eigenvalue (Jacobi metric, i.e. relative to ``diag |K|``) up to which a mode counts as nearly
-neutral in :func:`without_neutral_mode`: measured on the default scene's wrinkled states, the
-pattern's rotation against the mesh at 1e-13 (equilibria) to 4e-10 (Newton iterates), the
-softest wrinkle modes at ~5e-7."""
+neutral in :func:`without_neutral_mode`: between a wrinkle pattern's rotation against the mesh
+(1e-13 to 4e-10 on the default scene) and its softest wrinkle modes (~5e-7)."""
 
 
 def without_neutral_mode(K, factor, p, threshold: float = NEUTRAL_MODE):
@@ -192,10 +188,8 @@ def without_neutral_mode(K, factor, p, threshold: float = NEUTRAL_MODE):
     ``K``: a few solves); ``q = p - (vᵀ D p) v``, the ``D``-orthogonal projection.  Why: a
     wrinkle pattern can rotate against the mesh at almost no cost, so a Newton step or a tangent
     predictor ``K⁻¹ r`` carries a large rotation (the residual's tiny rotational part over a
-    tinier eigenvalue) far past where the energy is quadratic along it.  Measured on the default
-    scene at δ = 5 (Newton iterate at residual 5.6e-8): the full step's rotation component 0.47,
-    ``|p|∞ = 1.7e-2``, and the line search crawled at 1/128 for three iterations; without it
-    ``|p|∞ = 1.2e-5``, and one full step reached residual 4.6e-11.
+    tinier eigenvalue) far past where the energy is quadratic along it (measured in
+    ``docs/history/solve.md``).
 
     Parameters
     ----------
