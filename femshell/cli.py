@@ -219,6 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         from femshell.solve.newton import NewtonFailure
         from femshell.solve.path import PathFailure
 
+        from femshell.run import ThresholdReached
+
+        if isinstance(err, ThresholdReached):
+            print(f"femshell: stopped: {err}", file=sys.stderr)
+            return EXIT_NOT_CONVERGED
         if isinstance(err, (NewtonFailure, PathFailure)):
             print(f"femshell: error: {err}", file=sys.stderr)
             return EXIT_NOT_CONVERGED

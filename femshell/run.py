@@ -26,6 +26,11 @@ __all__ = ["build_model", "mesh_recipe", "run_scene", "step_control"]
 log = logging.getLogger(__name__)
 
 
+class ThresholdReached(RuntimeError):
+    """A scene with ``[outputs] stability`` and no ``[wrinkling] follow`` reached the wrinkling
+    onset: the onset is located and in ``summary.json``; the message says how to go on."""
+
+
 def mesh_recipe(scene: Scene):
     """The polar mesh recipe of a scene (:func:`femshell.fem.mesh.recipe_for`)."""
     from femshell.fem.mesh import recipe_for
@@ -115,6 +120,9 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
         ``resume`` nor ``overwrite`` was asked.
     femshell.solve.newton.NewtonFailure, femshell.solve.path.PathFailure
         A step did not converge (the summary says where; converged steps are on disk).
+    ThresholdReached
+        A scene that asks for stability without following reached the onset (the summary
+        says "stopped at the onset" and holds the onset).
     KeyboardInterrupt
         SIGINT/SIGTERM: the summary says "interrupted" and where.
     """
@@ -143,6 +151,10 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
         x_p = _pressurized(scene, run, model, constraints, timings)
         if scene.indenter.kind != "none":
             _indentation(scene, run, model, constraints, x_p, timings)
+    except ThresholdReached as err:
+        run.write_summary(status="stopped at the onset", stopped=str(err),
+                          last_step=run.rows[-1] if run.rows else None, timings=timings)
+        raise
     except KeyboardInterrupt as err:
         last = run.rows[-1] if run.rows else None
         run.write_summary(status="interrupted", interrupted_by=str(err) or "SIGINT",
@@ -210,8 +222,47 @@ def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
 
 def _indentation(scene, run, model, constraints, x_p, timings) -> None:
     from femshell.solve.path import indent
+    from femshell.wrinkling.guard import OnsetCrossed
 
     rows = [r for r in run.rows if r.get("stage") == "indent"]
+    start = _resume_start(scene, run, x_p, rows)
+    t0 = time.perf_counter()
+    outputs = StepOutputs(scene, run, model, constraints)
+    follower = _follower(scene, run, model, constraints, x_p, rows) \
+        or _guard(scene, run, model, constraints, x_p, rows)
+
+    counted = _factorizations_since()
+
+    def on_step(record, x):
+        record = dict(record, load=1.0)
+        if follower is None:
+            record.update(outputs.stability(record, x))
+        record["factorizations"] = counted()
+        run.add_step(record, state=x)
+        onset = getattr(follower, "onset", None)
+        if onset is not None and run.summary.get("onset") != onset:
+            run.write_summary(onset=onset)
+        if record.get("saved"):
+            outputs.saved_step(record, x)
+
+    try:
+        indent(model, constraints, x_p, scene.indenter.depths, kind=scene.indenter.kind,
+               punch_radius=scene.indenter.radius or None, control=step_control(scene),
+               start=start, on_step=on_step, follower=follower, on_pending=run.save_pending,
+               **_newton_options(scene))
+    except OnsetCrossed as crossed:
+        outputs.finish()                       # the figures of the steps before the onset
+        _stop_at_onset(scene, run, model, constraints, x_p, crossed)
+    finally:
+        timings["indent_s"] = timings.get("indent_s", 0.0) + time.perf_counter() - t0
+        run.write_summary(timings=timings)
+    outputs.finish()
+
+
+def _resume_start(scene, run, x_p, rows):
+    """Where the indentation of a resumed run continues (``indent``'s ``start``): the last
+    converged step, the one before it for the secant, and the pending attempt; None for a new
+    run."""
     start = None
     if rows:
         last = rows[-1]
@@ -234,31 +285,43 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
         else:
             start = start or dict(delta=0.0, state=x_p, step=scene.solver.initial_step)
             start["pending"] = pending
-    t0 = time.perf_counter()
-    outputs = StepOutputs(scene, run, model, constraints)
-    follower = _follower(scene, run, model, constraints, x_p, rows)
+    return start
 
-    counted = _factorizations_since()
 
-    def on_step(record, x):
-        record = dict(record, load=1.0)
-        if follower is None:
-            record.update(outputs.stability(record, x))
-        record["factorizations"] = counted()
-        run.add_step(record, state=x)
-        if follower is not None and follower.onset is not None \
-                and run.summary.get("onset") != follower.onset:
-            run.write_summary(onset=follower.onset)
-        if record.get("saved"):
-            outputs.saved_step(record, x)
+def _guard(scene, run, model, constraints, x_p, rows):
+    """The :class:`femshell.wrinkling.guard.StabilityGuard` of a scene that asks for stability
+    but does not follow past the onset (None otherwise), its last stable steps restored on
+    resume."""
+    if not scene.outputs.stability or scene.wrinkling.follow:
+        return None
+    from femshell.wrinkling.guard import StabilityGuard
 
-    indent(model, constraints, x_p, scene.indenter.depths, kind=scene.indenter.kind,
-           punch_radius=scene.indenter.radius or None, control=step_control(scene), start=start,
-           on_step=on_step, follower=follower, on_pending=run.save_pending,
-           **_newton_options(scene))
-    timings["indent_s"] = timings.get("indent_s", 0.0) + time.perf_counter() - t0
-    run.write_summary(timings=timings)
-    outputs.finish()
+    guard = StabilityGuard(model, constraints, x_p, kind=scene.indenter.kind,
+                           punch_radius=scene.indenter.radius or None)
+    stable = [(0.0, x_p)] + [(float(r["delta"]), run.load_state(int(r["step"]))["state"])
+                             for r in rows[-2:]]
+    guard.previous, guard.stable = (stable[-2] if len(stable) > 1 else None), stable[-1]
+    return guard
+
+
+def _stop_at_onset(scene, run, model, constraints, x_p, crossed):
+    """Bisect the onset that ``crossed`` brackets, write it to ``summary.json`` and raise
+    :class:`ThresholdReached` with the message for the user."""
+    from femshell.wrinkling.guard import onset_of_crossing
+
+    onset = onset_of_crossing(model, constraints, x_p, crossed, kind=scene.indenter.kind,
+                              punch_radius=scene.indenter.radius or None,
+                              tol=scene.wrinkling.onset_tol,
+                              newton_options=dict(rtol=scene.solver.tol))
+    run.write_summary(onset=onset)
+    m_c = f"m_c = {onset['m_c']}" if onset["m_c"] > 0 else "m_c not found"
+    raise ThresholdReached(
+        f"the shell wrinkles at delta_c = {onset['delta_c']:.5g} ({m_c}; bracket "
+        f"{onset['bracket'][0]:.6g}..{onset['bracket'][1]:.6g}), before the scene's deepest "
+        f"depth {scene.max_depth:g}: past it the axisymmetric branch is unstable, so the run "
+        f"stops there; every converged step up to delta = {crossed.stable[0]:.6g} is saved and "
+        "the onset is in summary.json. To follow the shell past the onset onto the wrinkled "
+        "branch, set [wrinkling] follow = true") from crossed
 
 
 def _follower(scene, run, model, constraints, x_p, rows):

@@ -152,3 +152,18 @@ def test_deep_tau_188_coarse_to_delta_30(sm):
                               max_step=2.0, budget_s=900.0))
     assert_healthy(row, sm, force_tol=1.5e-2)
     assert row["saved"][-1]["delta"] == 30.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("index", [0, 1], ids=["point", "flat"])
+def test_past_onset_cells_stop_at_the_onset_without_halvings(sm, index):
+    # stability asked, no follower, indented to delta = 4: the step that crosses the onset is
+    # recognized (at most one failed solve, never a crawl of halvings) and the onset bisected
+    # inside the path's bracket, past the membrane-limit threshold delta_c_inf = 2.52 (paper,
+    # section 3); the point cell measured delta_c = 3.409, m_c = 20 on this level -1 mesh
+    row = sm.run_cell(sm.past_onset_cells()[index], reference=False, wrinkles=False)
+    assert row["status"] == "onset", row["message"]
+    assert row["failed_solves"] <= 1
+    onset = row["onset"]
+    assert onset["located"] and 2.52 < onset["delta_c"] < 4.0
+    assert onset["m_c"] > 0

@@ -91,6 +91,8 @@ class Cell:
     max_iter: int = 40
     max_step: float = 1.0
     budget_s: float = 240.0           # wall-time budget: the cell stops (reported) beyond it
+    stability: bool = False           # [outputs] stability without [wrinkling] follow: the run
+    # stops at the onset (femshell.wrinkling.guard), reported as status "onset"
 
     @property
     def name(self):
@@ -101,6 +103,8 @@ class Cell:
             s += f" meshd={self.mesh_delta:g}"
         if self.tol != 1e-9:
             s += f" tol={self.tol:g}"
+        if self.stability:
+            s += " stability"
         return s
 
     def scene_dict(self):
@@ -112,7 +116,8 @@ class Cell:
                 "indenter": ind,
                 "mesh": {"element": self.element, "m_max": self.m_max, "level": self.level},
                 "solver": {"tol": self.tol, "max_iter": self.max_iter,
-                           "max_step": self.max_step}}
+                           "max_step": self.max_step},
+                "outputs": {"stability": self.stability}}
 
 
 # ---------------------------------------------------------------------------------- the matrix
@@ -152,7 +157,17 @@ def matrix(quick=False):
               Cell("deep", 1e4, depths=deep, mesh_delta=5.0, max_step=2.0, budget_s=200.0)]
     # D: coarse vs fine (level -2 is in A)
     cells += [Cell("coarse_fine", 188.0, depths=(1.0, 2.0), level=-1)]
+    # E: stability asked, no follower, past the onset: the run must stop there, located
+    cells += past_onset_cells()
     return cells
+
+
+def past_onset_cells():
+    """Cells with ``[outputs] stability`` and no follower, indented past the onset (point and
+    flat indenter; level -1, since the coarsest meshes lock and move the onset past delta = 5)."""
+    return [Cell("past_onset", 188.0, depths=(2.0, 4.0), level=-1, stability=True),
+            Cell("past_onset", 188.0, indenter="flat", depths=(2.0, 4.0), level=-1,
+                 stability=True)]
 
 
 B_DEPTHS = (1.0, 2.0, 3.0)
@@ -228,6 +243,7 @@ class Instruments:
     def installed(self):
         import femshell.solve.linalg as linalg
         import femshell.solve.path as path
+        import femshell.wrinkling.guard as guard
         from femshell.solve.newton import NewtonFailure
 
         real_newton, real_factorize = path.newton, linalg.SparseSolver.factorize
@@ -274,11 +290,12 @@ class Instruments:
                 inst.perturbed_max = max(inst.perturbed_max, k)
             return F
 
-        path.newton, linalg.SparseSolver.factorize = newton, factorize
+        path.newton, guard.newton, linalg.SparseSolver.factorize = newton, newton, factorize
         try:
             yield self
         finally:
-            path.newton, linalg.SparseSolver.factorize = real_newton, real_factorize
+            path.newton, guard.newton = real_newton, real_newton
+            linalg.SparseSolver.factorize = real_factorize
 
     def summary(self):
         return dict(newton_solves=self.solves, failed_solves=self.failed_solves,
@@ -385,6 +402,7 @@ def build(cell):
 def run_cell(cell, reference=True, wrinkles=True, keep_states=False):
     """Run one cell; never raises (a failure is the ``status`` and ``message`` of the result)."""
     from femshell.solve.path import indent, pressurize
+    from femshell.wrinkling.guard import OnsetCrossed, StabilityGuard, onset_of_crossing
 
     row = dict(cell=cell.name, **dataclasses.asdict(cell))
     row["depths"] = list(cell.depths)
@@ -428,13 +446,20 @@ def run_cell(cell, reference=True, wrinkles=True, keep_states=False):
             x_p = pressurize(model, constraints, pressure_steps=scene.solver.pressure_steps,
                              on_step=on_pressure, **opts).state
             row["pressurized_energy"] = steps[-1]["energy"]
-            out = indent(model, constraints, x_p, scene.indenter.depths,
-                         kind=scene.indenter.kind, punch_radius=scene.indenter.radius or None,
-                         initial_step=scene.solver.initial_step,
+            kind, radius = scene.indenter.kind, scene.indenter.radius or None
+            guard = StabilityGuard(model, constraints, x_p, kind, radius) \
+                if cell.stability else None
+            out = indent(model, constraints, x_p, scene.indenter.depths, kind=kind,
+                         punch_radius=radius, initial_step=scene.solver.initial_step,
                          min_step=scene.solver.min_step, max_step=scene.solver.max_step,
-                         on_step=on_indent, **opts)
+                         on_step=on_indent, follower=guard, **opts)
         x_last = out[-1][1]
         row.update(status="converged", message="")
+    except OnsetCrossed as crossed:
+        row.update(status="onset", message=str(crossed))
+        row["onset"] = onset_of_crossing(model, constraints, x_p, crossed, kind, radius,
+                                         newton_options=dict(rtol=scene.solver.tol))
+        x_last = crossed.stable[1]
     except BudgetExceeded as err:
         row.update(status="budget", message=str(err))
         x_last = None
@@ -519,6 +544,15 @@ def tolerance_study(rows):
 # ---------------------------------------------------------------------------------- report
 
 
+#: a cell's good outcomes: it reached its depths, or (stability cells) stopped at the onset
+GOOD = ("converged", "onset")
+
+
+def _onset_text(row):
+    onset = row.get("onset") or {}
+    return f"delta_c = {_fmt(onset.get('delta_c'), '.5g')}, m_c = {onset.get('m_c', '-')}"
+
+
 def _fmt(v, spec=".2e"):
     if v is None:
         return "-"
@@ -559,7 +593,8 @@ def markdown(rows, tol_rows, meta):
         d2 = next((s for s in r["saved"] if s["delta"] == 2.0), None)
         last = r["saved"][-1] if r["saved"] else {}
         at = r["last_delta"] if r["last_delta"] is not None else 0
-        status = {"converged": "converged", "budget": f"*stopped (time budget)* after delta {at:g}"
+        status = {"converged": "converged", "budget": f"*stopped (time budget)* after delta {at:g}",
+                  "onset": f"stopped at the onset {_onset_text(r)}"
                   }.get(r["status"], f"**FAILED** after delta {at:g}")
         it = f"{r['newton_iterations']}" + (f"+{r['failed_iterations']}"
                                             if r["failed_iterations"] else "")
@@ -573,7 +608,7 @@ def markdown(rows, tol_rows, meta):
             f"{c['inertia'][1] if c.get('inertia') else '-'} | "
             f"{_fmt(last.get('force'), '.5g')} | {_fmt(d2.get('force_rel_diff') if d2 else None, '+.1e')} | "
             f"{_fmt(last.get('force_rel_diff'), '+.1e')} | {wr} |")
-    failed = [r for r in rows if r["status"] != "converged"]
+    failed = [r for r in rows if r["status"] not in GOOD]
     lines += ["", "## Failures", ""]
     if meta.get("cells_done", len(rows)) < meta.get("cells_planned", len(rows)):
         lines.append(f"(partial report: {meta['cells_done']} of {meta['cells_planned']} cells "
@@ -697,7 +732,7 @@ def main(argv=None):
         meta = write_reports(out, cells, rows, args.quick, time.perf_counter() - t0, previous)
     meta = write_reports(out, cells, rows, args.quick, time.perf_counter() - t0, previous)
     print(f"wrote the reports into {out} ({meta['wall_s']:.0f} s)")
-    return 0 if all(r["status"] == "converged" for r in rows) else 1
+    return 0 if all(r["status"] in GOOD for r in rows) else 1
 
 
 def write_reports(out, cells, rows, quick, wall_s, previous=()):
