@@ -12,9 +12,8 @@ want to set through its ``[solver]`` and ``[wrinkling]`` sections (the generated
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
-
-import numpy as np
 
 
 class OptionsError(ValueError):
@@ -27,7 +26,7 @@ def _require(ok: bool, owner: str, name: str, value, rule: str) -> None:
         raise OptionsError(f"{owner}.{name} = {value!r}: must be {rule}")
 
 
-_EPS = float(np.finfo(float).eps)
+_EPS = sys.float_info.epsilon         # machine epsilon of float64
 
 
 # --------------------------------------------------------------------------------------------
