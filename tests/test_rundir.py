@@ -110,3 +110,21 @@ def test_pending_work_round_trips_and_a_converged_step_clears_it(tmp_path):
     run.add_step({"stage": "indent", "delta": 0.125}, state=x)
     assert run.load_pending() is None
     assert not list((tmp_path / "out" / "states").glob(".*"))
+
+
+def test_the_stop_reason_column_reads_back(tmp_path):
+    # indentation rows carry the Newton rule that ended the step (text; empty where the
+    # follower does not say, and on pressurization rows); the readers of steps.csv keep working
+    from femshell.io.figures import read_steps
+    from femshell.io.progress import run_progress
+
+    run = RunDir(tmp_path / "out", scene())
+    run.write_summary(status="running", scene="t")
+    run.add_step({"stage": "pressurize", "load": 1.0, "delta": 0.0, "newton_iterations": 4})
+    for k, reason in enumerate(("converged", None, "energy-decrement")):
+        run.add_step({"stage": "indent", "load": 1.0, "delta": 0.5 * (k + 1), "wall_s": 1.0,
+                      "newton_iterations": 3, "stop_reason": reason, "saved": True})
+    steps = read_steps(run.path / "steps.csv")
+    assert list(steps["stop_reason"]) == ["", "converged", "", "energy-decrement"]
+    assert list(steps["delta"]) == [0.0, 0.5, 1.0, 1.5]
+    assert run_progress(run.path)["indent"]["newton"] == 9
