@@ -332,8 +332,8 @@ class _Identity:
 
 @pytest.mark.parametrize("stop_at", [(1, 10), (2, 5)])
 def test_a_kicks_slide_resumes_from_its_checkpoint(monkeypatch, stop_at):
-    # BranchFollower.after_step(on_chunk=, resume=): a kick's slide off a saddle (paper-tau944-d5
-    # at 3.37: 224 iterations, 66 min) hands out checkpoints -- the slide's state, the saddle it
+    # BranchFollower.after_step(on_chunk=, resume=): a kick's slide off a saddle (it may run
+    # for an hour on a paper scene) hands out checkpoints -- the slide's state, the saddle it
     # started from, the kicks so far -- and after_step(resume=checkpoint) goes on there: the same
     # kicks, iterations, state and columns as without the interruption.  On a toy: the energy
     # sum(y^4)/4 (slides of ~17 iterations in chunks of 5), the stability check scripted -- the
@@ -485,13 +485,9 @@ onset_tol = 1e-2
 
 @pytest.mark.slow
 def test_scene_follows_the_shell_past_the_threshold(tmp_path):
-    # Measured (2-core VM, ~6.5 min; the scene asks about wrinkles, so the mesh has the
-    # near-threshold band: 26.9k triangles): onset delta_c = 3.60962 in [3.609375, 3.609863],
-    # m_c = 11 (2 negative eigenvalues at the unstable end, m = 10 next); 1D NT for this cap
-    # (near_threshold_onset(60, 0.3, cap_radius=6)): 3.6358, m_c = 10, so -0.72 % and +1.  The
-    # switch there took 24 damped-Newton iterations (energy drop 7.4e-9), every later step a
-    # minimum.  Before the band (17.9k triangles): 3.45490, m_c = 14 (-5 %).
-    # Tolerances: the 1 % and +-1.
+    # The scene asks about wrinkles, so the mesh has the near-threshold band; 1D NT for this cap
+    # (near_threshold_onset(60, 0.3, cap_radius=6)): 3.6358, m_c = 10 (the measured onset:
+    # docs/history/wrinkling.md).  Tolerances: the 1 % and +-1.
     from femshell.run import build_model, run_scene
     from femshell.io.scene import parse_scene
     import tomllib

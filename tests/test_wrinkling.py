@@ -145,10 +145,9 @@ def _small_cap():
 @pytest.mark.slow
 def test_small_cap_onset_and_branch_switch():
     # 1D NT (femshell.reference.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
-    # delta_c = 3.6358, m_c = 10.  Measured on this mesh (10k triangles, ~4 min here): delta_c = 3.5600
-    # (-2.1 %), m_c = 12 (bracket [3.559375, 3.560547], 2 negative eigenvalues there, m = 11
-    # next; at tol = 1e-3 alone 4 were negative: the neutral curve is flat); the bisection
-    # stays axisymmetric (asymmetry <= 2e-13).  Tolerances: 4 % and +-2.
+    # delta_c = 3.6358, m_c = 10.  This 10k-triangle mesh lacks the near-threshold band and
+    # lands ~2 % low (docs/history/wrinkling.md); the bisection stays axisymmetric.
+    # Tolerances: 4 % and +-2.
     model, constraints, x_p = _small_cap()
     onset = find_onset(model, constraints, x_p, 5.0, tol=1e-3, check_from=3.0, initial_step=0.25,
                        max_step=0.6)
@@ -159,13 +158,9 @@ def test_small_cap_onset_and_branch_switch():
     dofs, s = indenter_dofs(model)
     delta = onset.mode_delta
     cons = constraints.with_prescribed(dofs, x_p[dofs] - delta * s[dofs])
-    # mode injection and a random seed.  Measured 2026-12-18 (onset 3.55880, m_c = 12): both
-    # minima with m = 12 (the saddle they start from has 2 negative eigenvalues), 15 and 13
-    # Newton iterations, energy drops 4.0e-12 and 1.6e-13 -- at the energy's round-off (1e3 eps
-    # |E| = 2.0e-12 at |E| = 8.905), since the bisection now ends this close to the onset (an
-    # earlier session measured 1.005e-9 from a switch depth further past it); with newton's
-    # noise rule 8.2e-13 and -4.8e-13, the same states to round-off.  So the drop is asserted
-    # not to be a rise beyond round-off; that the state left the saddle, the inertia says.
+    # mode injection and a random seed.  So close to the onset the energy drop is at the
+    # energy's round-off (1e3 eps |E|), so the drop is asserted not to be a rise beyond
+    # round-off; that the state left the saddle, the inertia says.
     results = [switch_branch(model, cons, onset.state, how, amplitude=1e-2 * delta)[1]
                for how in (onset.mode, 1)]
     for info in results:
@@ -175,7 +170,7 @@ def test_small_cap_onset_and_branch_switch():
         assert info["minimum"] == (info["negative_eigenvalues"] == 0)
     assert results[0]["minimum"] and results[1]["minimum"]
     # the same minimum from both starts, to 1e-12 of |E| (Newton stops on energy round-off,
-    # 1e3 eps |E| = 2e-12: session 5 measured the two 3.7e-12 apart, 4e-13 of |E|)
+    # 1e3 eps |E|)
     assert results[1]["energy"] == pytest.approx(results[0]["energy"], rel=1e-12)
 
 
@@ -208,7 +203,7 @@ def test_onset_band_recipe_brackets_the_1d_onset_within_one_percent():
     assert abs(onset.m_c - m_c) <= 1, onset.m_c
 
 
-# The default cap's onset against the 1D NT (slow: ~12 min)
+# The default cap's onset against the 1D NT (slow)
 # ---------------------------------------------------------------------------------------------
 
 @pytest.mark.slow
@@ -234,8 +229,8 @@ def test_default_cap_onset_on_argyris_matches_the_1d_near_threshold_analysis():
 @pytest.mark.parametrize("lowest, neutral", [(-3e-14, True), (-5e-9, False)])
 def test_a_single_round_off_negative_eigenvalue_of_a_wrinkled_state_is_neutral(
         monkeypatch, lowest, neutral, with_factor):
-    # The default scene at delta = 2.863 (session 5): inertia 1 negative, lambda_1 = -3.2e-14
-    # (the pattern's rotation, m = 20), next 6.0e-7; a kick along it came back to the same energy.
+    # The default scene at delta = 2.863: inertia 1 negative, lambda_1 = -3.2e-14 (the pattern's
+    # rotation, m = 20), next 6.0e-7; a kick along it came back to the same energy.
     # A real saddle's eigenvalue (~1e-7 near the onset) must still be kicked.  Both ways: inverse
     # iteration with the stability check's factorization, and the Lanczos fallback without one.
     import femshell.wrinkling as wr

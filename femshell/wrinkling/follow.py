@@ -84,18 +84,7 @@ def slide(problem, y0, max_iter=None, max_total=None, done=0, start_energy=None,
             history += h if not history else h[1:]
             if start_energy is None:
                 start_energy = h[0]["energy"]
-            if len(h) - 1 < chunk:       # failed otherwise (line search): not a cut chunk
-                raise NewtonFailure(str(err), err.state, history) from err
-            drop, span, progress = _chunk_progress(h, options)
-            if done >= max_total or not progress:
-                why = "" if progress else ", no progress in the last chunk"
-                failure = NewtonFailure(f"{err}; {done} iterations in all{why}", err.state,
-                                        history)
-                failure.descended = done >= max_total and h[-1]["energy"] < start_energy
-                raise failure from err
-            log.info("follow: slide not converged after %d iterations (residual %.2e) but the "
-                     "energy still falls (%.2e over the last %d): going on", done,
-                     h[-1]["residual"], drop, span)
+            _go_on_or_raise(err, chunk, done, max_total, start_energy, history, options)
             y = err.state
             if on_chunk is not None:
                 on_chunk(y, done, start_energy)
@@ -104,6 +93,25 @@ def slide(problem, y0, max_iter=None, max_total=None, done=0, start_energy=None,
             result.history = history + result.history[1:]
             result.iterations += done
         return result
+
+
+def _go_on_or_raise(err, chunk, done, max_total, start_energy, history, options):
+    """The verdict on a chunk of :func:`slide` that ended in ``err`` after ``done`` iterations
+    in all: return to go on, or raise the slide's :class:`NewtonFailure` -- it failed otherwise
+    than by running out of ``chunk`` (line search), made no progress, or used up
+    ``max_total`` (``descended``: with the energy below ``start_energy``)."""
+    h = err.history
+    if len(h) - 1 < chunk:       # failed otherwise (line search): not a cut chunk
+        raise NewtonFailure(str(err), err.state, history) from err
+    drop, span, progress = _chunk_progress(h, options)
+    if done >= max_total or not progress:
+        why = "" if progress else ", no progress in the last chunk"
+        failure = NewtonFailure(f"{err}; {done} iterations in all{why}", err.state, history)
+        failure.descended = done >= max_total and h[-1]["energy"] < start_energy
+        raise failure from err
+    log.info("follow: slide not converged after %d iterations (residual %.2e) but the "
+             "energy still falls (%.2e over the last %d): going on", done,
+             h[-1]["residual"], drop, span)
 
 
 def _chunk_progress(h, options):
