@@ -154,8 +154,8 @@ def test_a_retry_past_the_switch_slides_and_a_first_attempt_does_not(tiny, monke
     monkeypatch.setattr(wrinkling.follow, "slide", recording("slide", slide))
     monkeypatch.setattr(wrinkling.follow, "newton", recording("newton", newton))
     for retry, max_iter in ((False, 40), (True, 100)):
-        _, _, residual, _, _ = follower.solve(cons, x, retry=retry, rtol=1e-11,
-                                              max_iter=max_iter)
+        _, _, residual, _, _, _ = follower.solve(cons, x, retry=retry, rtol=1e-11,
+                                                 max_iter=max_iter)
         assert residual <= 1e-11
     assert calls[0] == ("newton", 40)
     assert calls[1] == ("slide", 100)      # (its chunks call newton after it)
@@ -195,15 +195,24 @@ def test_a_step_stopped_on_stagnation_is_timed_by_its_settled_iterations(tiny, r
 
     class Reporting:
         def solve(self, cons, guess, **options):
-            x, _, _, energy, _ = inner.solve(cons, guess, **options)
+            x, _, _, energy, _, _ = inner.solve(cons, guess, **options)
             return x, 12, residual, energy, settled
 
         def after_step(self, cons, delta, x):
             return inner.after_step(cons, delta, x)
 
+    class FirstStep(Exception):
+        """Ends the path after its first step: only that step's record is asserted."""
+
     records = []
-    indent(model, constraints, x_p, [1.0], initial_step=0.25, rtol=1e-11, follower=Reporting(),
-           on_step=lambda r, x: records.append(r))
+
+    def first_step(record, x):
+        records.append(record)
+        raise FirstStep
+
+    with pytest.raises(FirstStep):
+        indent(model, constraints, x_p, [1.0], initial_step=0.25, rtol=1e-11,
+               follower=Reporting(), on_step=first_step)
     assert records[0]["delta"] == 0.25
     assert records[0]["next_step"] == pytest.approx(0.375 if grown else 0.175)
     assert records[0]["settled_iterations"] == settled and records[0]["newton_iterations"] == 12

@@ -287,7 +287,7 @@ class BranchFollower:
         return x_axi + ratio * (x - form["x_axi"])
 
     def solve(self, cons, guess, retry=False, resume=None, on_chunk=None, **newton_options):
-        """``(x, iterations, residual, energy, settled)`` of the step (``settled``:
+        """``(x, iterations, residual, energy, settled, stop_reason)`` of the step (``settled``:
         :meth:`femshell.solve.newton.NewtonResult.settled` at ``rtol_stagnation``).
 
         Rules: plain Newton while on the axisymmetric branch (:meth:`_solve_on_branch`; damped
@@ -325,7 +325,7 @@ class BranchFollower:
             result = newton(problem, cons.restrict(guess), **newton_options)
         settled = result.settled(newton_options.get("rtol_stagnation", RTOL_STAGNATION))
         return (cons.expand(result.state), result.iterations, result.residual, result.energy,
-                settled)
+                settled, result.stop_reason)
 
     def _solve_on_branch(self, problem, cons, guess, newton_options):
         """The step by plain Newton (``step_max_iter`` iterations), or None once it failed more
@@ -345,7 +345,7 @@ class BranchFollower:
             log.info("follow: plain Newton failed again (%s); damped Newton", err)
             return None
         self._plain_failures = 0
-        return x, iterations, residual, problem.energy(cons.restrict(x)), iterations
+        return x, iterations, residual, problem.energy(cons.restrict(x)), iterations, "converged"
 
     # -- after each converged step -----------------------------------------------------------
 
