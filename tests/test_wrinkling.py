@@ -174,9 +174,10 @@ def test_small_cap_onset_and_branch_switch():
     assert results[1]["energy"] == pytest.approx(results[0]["energy"], rel=1e-12)
 
 
-# Onset within 1 % of the 1D NT analysis on the recipe's near-threshold band (fast)
+# Onset within 1 % of the 1D NT analysis on the recipe's onset band (slow: a validation run)
 # ---------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_onset_band_recipe_brackets_the_1d_onset_within_one_percent():
     # 1D NT for this cap
     # (femshell.reference.near_threshold.near_threshold_onset(60, 0.3, cap_radius=6)):
