@@ -501,7 +501,19 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
         raise SceneError("the scene has no [shell] section: give tau, nu, cap_radius "
                          "(dimensionless) or E, nu, R, t, L, pressure (SI)")
     shell = _parse_shell(_section(raw, "shell"))
+    indenter = _parse_indenter(raw, shell)
+    mesh = MeshSpec(**_with_defaults("mesh", _section(raw, "mesh")))
+    solver = _parse_solver(raw)
+    outputs = Outputs(**_with_defaults("outputs", _section(raw, "outputs")))
+    wrinkling = Wrinkling(**_with_defaults("wrinkling", _section(raw, "wrinkling")))
+    _check_wrinkle_outputs(shell, indenter, mesh, outputs, wrinkling)
+    return Scene(name=top["name"], shell=shell, indenter=indenter, mesh=mesh, solver=solver,
+                 outputs=outputs, wrinkling=wrinkling, source=source)
 
+
+def _parse_indenter(raw: dict, shell: Shell) -> Indenter:
+    """The ``[indenter]`` section: depths increasing in (0, 200], a flat punch's radius in l_p
+    inside the cap; no section means pressurize only."""
     ind = _with_defaults("indenter", _section(raw, "indenter"))
     if "indenter" not in raw:
         ind["kind"] = "none"  # no [indenter] section: pressurize only
@@ -530,9 +542,11 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
                              f"radius ({shell.cap_radius:.4g} l_p): the indenter must fit in the cap")
     elif radius != 0.0:
         raise SceneError(f"[indenter] radius = {radius} is only meaningful for kind = \"flat\"")
-    indenter = Indenter(kind=ind["kind"], radius=radius, depths=depths)
+    return Indenter(kind=ind["kind"], radius=radius, depths=depths)
 
-    mesh = MeshSpec(**_with_defaults("mesh", _section(raw, "mesh")))
+
+def _parse_solver(raw: dict) -> SolverSpec:
+    """The ``[solver]`` section, with the step lengths and iteration counts consistent."""
     solver = SolverSpec(**_with_defaults("solver", _section(raw, "solver")))
     if solver.min_step > solver.initial_step:
         raise SceneError(f"[solver] min_step = {solver.min_step} exceeds initial_step = "
@@ -544,8 +558,13 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
         raise SceneError(f"[solver] slow_iterations = {solver.slow_iterations} is below "
                          f"fast_iterations = {solver.fast_iterations}: a step cannot be both "
                          "fast and slow")
-    outputs = Outputs(**_with_defaults("outputs", _section(raw, "outputs")))
-    wrinkling = Wrinkling(**_with_defaults("wrinkling", _section(raw, "wrinkling")))
+    return solver
+
+
+def _check_wrinkle_outputs(shell, indenter, mesh, outputs, wrinkling) -> None:
+    """Following and counting wrinkles need an indenter; counted wrinkles need a cap larger
+    than the wrinkled zone and an ``m_max`` that resolves its edge wave number."""
+    depths = indenter.depths
     if wrinkling.follow and indenter.kind == "none":
         raise SceneError("[wrinkling] follow = true needs an indenter: set [indenter] kind and "
                          "depths, or follow = false")
@@ -570,8 +589,6 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
                 f"{max(depths)} is m_edge = {TABLE_EDGE:g} tau^(1/2) delta^(1/2) = {needed}; "
                 f"set m_max >= "
                 f"{needed} or m_max = \"auto\"")
-    return Scene(name=top["name"], shell=shell, indenter=indenter, mesh=mesh, solver=solver,
-                 outputs=outputs, wrinkling=wrinkling, source=source)
 
 
 def edge_wave_number_estimate(tau: float, delta: float) -> int:
