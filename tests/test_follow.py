@@ -433,13 +433,14 @@ def test_indent_resumes_a_saddles_escape_without_solving_the_step_again(tiny):
         indent(model, constraints, x_p, [0.5], follower=first, on_pending=pendings.append,
                **options)
     pending, = pendings
-    (x_step, iterations, residual, energy, settled), = first.solved
+    (x_step, iterations, residual, energy, settled, stop_reason), = first.solved
     assert pending["target"] == 0.5 and pending["delta"] == 0.0 and not pending["retry"]
     np.testing.assert_array_equal(pending["step_state"], x_step)
     np.testing.assert_array_equal(pending["state"], 0.5 * x_step)
     assert pending["kept_state"] is None and pending["escape"]["kicks"] == 1
     assert pending["escape"]["newton"] == dict(iterations=iterations, residual=residual,
-                                               energy=energy, settled=settled)
+                                               energy=energy, settled=settled,
+                                               stop_reason=stop_reason)
     again, records = Follower(stop=False), []
     saved = indent(model, constraints, x_p, [0.5], follower=again, on_step=lambda r, x:
                    records.append(r), start=dict(delta=0.0, state=x_p, step=0.5,
@@ -451,6 +452,7 @@ def test_indent_resumes_a_saddles_escape_without_solving_the_step_again(tiny):
     (r, x), = saved
     assert r["delta"] == 0.5 and r["newton_iterations"] == iterations + 123
     assert r["residual"] == residual and r["settled_iterations"] == settled
+    assert r["stop_reason"] == stop_reason == "converged"
     np.testing.assert_array_equal(x, x_step)
 
 

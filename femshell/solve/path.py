@@ -391,11 +391,11 @@ def _followed(follower, cons, attempt, solved, on_pending):
     energy, iterations, switched)`` -- the state to keep, the record's columns, whether a
     saddle was perturbed, the step's energy and iterations with the escape's, the depth of a
     branch switch (or None).  Its escape checkpoints go to ``on_pending``."""
-    x_new, iterations, residual, energy, settled, _ = solved
+    x_new, iterations, residual, energy, settled, stop_reason = solved
     kw = {} if attempt.escape is None else dict(resume=attempt.escape)
     if on_pending is not None:
         newton_numbers = dict(iterations=iterations, residual=residual, energy=energy,
-                              settled=settled)
+                              settled=settled, stop_reason=stop_reason)
 
         def escape_checkpoint(chunk):
             chunk = dict(chunk)
