@@ -11,7 +11,7 @@ dimensionless (``tau``, ``nu``, ``cap_radius``) or physical in SI units (``E``, 
     delta = delta_dim R / l_p^2                   dimensionless indentation   [-]
 
 Everything downstream of :func:`load_scene` is dimensionless.  Every key, its unit, default and
-allowed range is listed in :data:`SCHEMA` (and in README.md, generated from the same table).
+allowed range is listed in :data:`SCHEMA` (and in docs/user-guide.md, generated from the same table).
 """
 
 from __future__ import annotations
@@ -197,7 +197,7 @@ class Scene:
 
 
 # --------------------------------------------------------------------------------------------
-# The schema: one row per key (type, unit, default, range, meaning); README's table comes from it
+# The schema: one row per key (type, unit, default, range, meaning); the user guide's table comes from it
 # --------------------------------------------------------------------------------------------
 
 _REQ = object()  # marks a key without a default
@@ -677,7 +677,7 @@ def scene_to_toml(scene: Scene) -> str:
 
 
 def schema_markdown() -> str:
-    """README's table of scene keys, generated from :data:`SCHEMA`."""
+    """The scene-key table of docs/user-guide.md, generated from :data:`SCHEMA`."""
     rows = ["| key | unit | default | allowed | meaning |", "|---|---|---|---|---|"]
     for section, keys in SCHEMA.items():
         for key, spec in keys.items():
