@@ -691,7 +691,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     cells = matrix(args.quick)
     if not args.quick:   # the cheap groups and the tolerance study first, the deep column last
-        order = ("tau_nu", "element_indenter", "tolerance", "coarse_fine", "deep")
+        order = ("tau_nu", "element_indenter", "tolerance", "coarse_fine", "deep", "past_onset")
         cells = sorted(cells + tolerance_cells(), key=lambda c: order.index(c.group))
     if args.group:
         cells = [c for c in cells if c.group in args.group]
