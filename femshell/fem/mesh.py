@@ -28,6 +28,15 @@ at the pole (where a point indenter acts):
   midpoint vertex per old sector, and each old sector becomes three triangles (a halving ring is
   the mirror image).
 
+This ``layout = "polar"`` mesh is invariant under the rotation by one first-ring sector (order
+8 by default), and its discrete axisymmetric states carry that symmetry's harmonics ``m = 8,
+16, ...``, wave numbers of wrinkles.  ``layout = "graded"`` keeps the rings but gives each ring
+the vertex count its radius asks for rounded to a multiple of the prime ``g > m_max``
+(:func:`graded_ring_counts`, no doubling), each ring turned by a golden-ratio fraction of its
+sector, and joins neighbouring rings by the shortest-new-edge zipper
+(:func:`femshell.fem.zipper.zipper_annulus`): its only rotational symmetry has order ``g``, above
+every wave number the mesh resolves, so its axisymmetric states carry no harmonic there.
+
 :func:`polar_triangulation` returns the raw arrays with counterclockwise triangles;
 :func:`polar_mesh` wraps them in :class:`skfem.MeshTri` (which sorts each triangle's vertex
 indices, its convention for consistent facet orientation).  :func:`load_or_build` caches meshes
@@ -57,6 +66,8 @@ __all__ = [
     "recipe_for",
     "ring_radii",
     "ring_sectors",
+    "graded_rotation_order",
+    "graded_ring_counts",
     "polar_triangulation",
     "polar_mesh",
     "pole_vertex",
@@ -89,6 +100,14 @@ MESH_FORMAT_VERSION = 1
 ONSET_BAND_RADIUS = 1.5
 ONSET_SPACING = 0.4
 ONSET_MODE_SPACING = 0.15
+
+#: Mesh layouts: ``"polar"`` (sector counts doubling outward; rotation order ``first_sectors``)
+#: and ``"graded"`` (counts following the radius, zipped; rotation order a prime above m_max).
+LAYOUTS = ("polar", "graded")
+
+#: Fractional turn (of one sector) from ring to ring in the graded layout: the golden ratio's
+#: fractional part, the rotation farthest from every rational one.
+GOLDEN_TURN = (math.sqrt(5.0) - 1.0) / 2.0
 
 #: Outer edge of the far-from-threshold wrinkled zone, ``rho <= ZONE_OUTER delta^(1/2)``
 #: (:data:`femshell.reference.theory.ZONE_OUTER`, Taffetani & Vella 2017, section 5).
@@ -152,6 +171,10 @@ class PolarMeshRecipe:
         band: ``h_fine`` there too); 0 < h_band <= h_fine.
     band_radius
         Outer radius of the band (a ring lies there).  Default 1.5; > 0.
+    layout
+        ``"polar"`` (default: the sector counts above) or ``"graded"``: the same rings, each
+        with the vertex count of :func:`graded_ring_counts`, zipped (``first_sectors`` unused;
+        no rotational symmetry of order ``<= m_max``).
     """
 
     radius: float
@@ -172,6 +195,7 @@ class PolarMeshRecipe:
     coarsen_outside: bool = True
     h_band: float | None = None
     band_radius: float = ONSET_BAND_RADIUS
+    layout: str = "polar"
 
     def __post_init__(self):
         def positive(name, upper=math.inf):
@@ -226,6 +250,8 @@ class PolarMeshRecipe:
                 raise ValueError(f"h_band={self.h_band!r} must be <= h_fine={self.h_fine!r} "
                                  "(None switches the band off)")
         positive("band_radius")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout={self.layout!r} must be one of {', '.join(LAYOUTS)}")
         if not isinstance(self.coarsen_outside, bool):
             raise ValueError(f"coarsen_outside={self.coarsen_outside!r} must be True or False")
         if self.n_sectors > MAX_SECTORS:
@@ -248,7 +274,8 @@ class PolarMeshRecipe:
 
 def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
                elements_per_wavelength=8.0, level=0, edge_layer=False,
-               first_sectors=8, punch_layer=True, onset_band=False) -> PolarMeshRecipe:
+               first_sectors=8, punch_layer=True, onset_band=False,
+               layout="polar") -> PolarMeshRecipe:
     """Recipe for an indentation run, from the physics.
 
     Parameters
@@ -298,6 +325,9 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         comes far too late (see :data:`ONSET_SPACING`).  Scenes that ask about wrinkles switch it on
         (:func:`femshell.run.mesh_recipe`); runs that only follow the axisymmetric branch
         (force, profiles) do not need it: ``h_fine`` resolves that.
+    layout : str, default "polar"
+        :attr:`PolarMeshRecipe.layout`: ``"graded"`` for a mesh with no rotational symmetry
+        of order ``<= m_max`` for the discrete states to lock onto.
 
     Returns
     -------
@@ -347,6 +377,7 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         # with the band, sectors double only up to radial:arc = 2: the onset is the same as
         # with 4, on fewer triangles
         max_radial_aspect=2.0 if banded else 4.0,
+        layout=layout,
     )
 
 
@@ -464,6 +495,71 @@ def ring_sectors(recipe: PolarMeshRecipe, radii: np.ndarray) -> np.ndarray:
     return n
 
 
+def graded_rotation_order(m_max: int) -> int:
+    """Rotational symmetry order of the graded layout: the smallest prime above ``m_max``."""
+    n = m_max + 1
+    while any(n % d == 0 for d in range(2, math.isqrt(n) + 1)):
+        n += 1
+    return n
+
+
+def graded_ring_counts(recipe: PolarMeshRecipe, radii: np.ndarray) -> np.ndarray:
+    """Vertex count of each ring of the graded layout: a multiple of the rotation order ``g``
+    (:func:`graded_rotation_order`) that follows the radius, without doubling.
+
+    Ring ``k`` (radius ``r = radii[k + 1]``, radial spacing ``h`` inward of it) asks for
+    ``2 pi r / h_theta`` vertices, ``h_theta`` the rule of :func:`ring_sectors` made smooth:
+    arc per sector at least ``2^(1/2) h / max_radial_aspect`` (the middle of the doubling's
+    range) and at most ``2 pi r / n_sectors``; inside the fine zone the count never falls
+    outward (the wrinkles' resolution, as with :func:`ring_sectors`) and the arc stays at most
+    ``max_tangential_aspect h``; beyond it the count follows the arc rule again (with
+    ``coarsen_outside``).  The count is that rounded to a multiple of ``g``, at least ``g``.
+    Why: the only rotations mapping the mesh onto itself are then those by ``2 pi / g``, so a
+    discrete axisymmetric state carries no azimuthal harmonic ``0 < m < g``: none the mesh
+    resolves as a wrinkle (``m <= m_max``), where rings whose counts share no factor imprint
+    every ``m``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Integers, shape ``(n_rings,)``, multiples of ``g``.
+    """
+    r = radii[1:]
+    h = np.diff(radii)
+    by_aspect = 2 * np.pi * r * recipe.max_radial_aspect / (math.sqrt(2.0) * h)
+    n = np.minimum(recipe.n_sectors, by_aspect)
+    fine = r <= recipe.fine_edge * (1 + 1e-12)
+    # inside the fine zone the count never falls (the wrinkles' resolution), nor makes slivers
+    n[fine] = np.maximum(np.maximum.accumulate(n[fine]),
+                         2 * np.pi * r[fine] / (recipe.max_tangential_aspect * h[fine]))
+    outside = ~fine
+    reached = n[fine][-1] if fine.any() else n[0]
+    n[outside] = reached if not recipe.coarsen_outside else np.minimum(reached, n[outside])
+    g = graded_rotation_order(recipe.m_max)
+    return g * np.maximum(1, np.round(n / g)).astype(np.int64)
+
+
+def _graded_triangulation(recipe: PolarMeshRecipe):
+    """Vertices and counterclockwise triangles of the graded layout (see the module docstring)."""
+    from femshell.fem.zipper import zipper_annulus
+
+    radii = ring_radii(recipe)
+    counts = graded_ring_counts(recipe, radii)
+    starts = np.concatenate([[1], 1 + np.cumsum(counts)])
+    ring_of = np.repeat(np.arange(counts.size), counts)
+    index_in_ring = np.arange(ring_of.size) - (starts[ring_of] - 1)
+    turn = np.mod(np.arange(counts.size) * GOLDEN_TURN, 1.0)
+    theta = 2 * np.pi * (index_in_ring + turn[ring_of]) / counts[ring_of]
+    rho = radii[1:][ring_of]
+    p = np.hstack([np.zeros((2, 1)), np.vstack([rho * np.cos(theta), rho * np.sin(theta)])])
+    first = np.arange(starts[0], starts[1])
+    fan = np.vstack([np.zeros(counts[0], dtype=np.int64), first, np.roll(first, -1)])
+    rings = [np.arange(a, b) for a, b in zip(starts[:-1], starts[1:])]
+    annuli = [zipper_annulus(inner, theta[inner - 1], outer, theta[outer - 1])
+              for inner, outer in zip(rings[:-1], rings[1:])]  # loop over rings
+    return p, np.hstack([fan] + annuli)
+
+
 def _annulus(inner, outer):
     """Triangles between two rings of vertex indices, counterclockwise, shape ``(3, nt)``."""
     ni, no = inner.size, outer.size
@@ -498,6 +594,8 @@ def polar_triangulation(recipe: PolarMeshRecipe):
     t : numpy.ndarray
         Vertex indices of the triangles, shape ``(3, n_triangles)``, counterclockwise.
     """
+    if recipe.layout == "graded":
+        return _graded_triangulation(recipe)
     radii = ring_radii(recipe)
     counts = ring_sectors(recipe, radii)
     starts = np.concatenate([[1], 1 + np.cumsum(counts)])
@@ -626,11 +724,13 @@ def mesh_file_name(recipe: PolarMeshRecipe) -> str:
     SHA-256 of the recipe's fields (as sorted JSON) and :data:`MESH_FORMAT_VERSION`.
     """
     fields = dataclasses.asdict(recipe)
+    if fields["layout"] == "polar":
+        del fields["layout"]  # the default layout keeps the names of the meshes cached before it
     key = json.dumps({"version": MESH_FORMAT_VERSION, **fields}, sort_keys=True,
                      default=lambda value: value.item())  # numpy scalars
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]
     punch = "" if recipe.punch_radius is None else f"-punch{recipe.punch_radius:.4g}"
-    return (f"polar-R{recipe.radius:.4g}-n{recipe.n_sectors}-hf{recipe.h_fine:.3g}"
+    return (f"{recipe.layout}-R{recipe.radius:.4g}-n{recipe.n_sectors}-hf{recipe.h_fine:.3g}"
             f"{punch}-{digest}.vtu")
 
 
