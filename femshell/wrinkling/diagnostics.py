@@ -131,3 +131,60 @@ def axisymmetry_defect(model, x, rotation=None):
     return float(np.max(np.abs(w - mean)) / scale) if scale > 0 else 0.0
 
 
+
+
+def ring_spectrum(points, values, radii, m_max):
+    r"""Azimuthal power per wave number of a vertex field on the mesh's own rings.
+
+    Each requested radius is moved to the nearest ring of vertices (all at one radius, equally
+    spaced in angle, as in every :func:`femshell.fem.mesh.polar_mesh` layout), and the field is
+    sampled at exactly those vertices (nearest node at the ring's own angles), so the discrete
+    Fourier transform is exact: ``c_m = (1/n) Σ_j (v_j - v̄) e^{-i m θ_j}``.  Why: between rings,
+    or on a grid finer than the ring's, nearest-node sampling aliases the ring's own vertex
+    pattern into low ``m``, the imprint this function is meant to measure.
+
+    Parameters
+    ----------
+    points : ndarray, shape (2, n)
+        Vertex coordinates (l_p).
+    values : ndarray, shape (n,)
+        Vertex values (e.g. the deflection ``W`` of an axisymmetric state).
+    radii : array_like, shape (n_rings,)
+        Radii (l_p) near which to read; each goes to the nearest ring of vertices.
+    m_max : int
+        Largest wave number returned.
+
+    Returns
+    -------
+    ring_radii : ndarray, shape (n_rings,)
+        The rings' radii.
+    counts : ndarray of int, shape (n_rings,)
+        Vertices on each ring.
+    power : ndarray, shape (n_rings, m_max + 1)
+        ``|c_m|²`` (units of ``values²``; ``A² / 4`` for ``A cos mθ``) for ``m = 0 .. m_max``;
+        ``power[:, 0] = 0`` (the ring mean is removed); NaN where ``m > n / 2``, beyond the
+        ring's resolution, and on rings of fewer than 8 vertices.
+    """
+    from femshell.post.wrinkle_count import nearest_node_sampler, sample_rings
+
+    points = np.asarray(points, dtype=float)
+    radii = np.atleast_1d(np.asarray(radii, dtype=float))
+    dist = np.hypot(points[0], points[1])
+    order = np.argsort(dist)
+    nearest = np.clip(np.searchsorted(dist[order], radii), 1, dist.size - 1)
+    lower, upper = dist[order][nearest - 1], dist[order][nearest]
+    ring_radii = np.where(np.abs(radii - lower) <= np.abs(upper - radii), lower, upper)
+    sampler = nearest_node_sampler(points, values)
+    power = np.full((ring_radii.size, m_max + 1), np.nan)
+    counts = np.zeros(ring_radii.size, dtype=np.int64)
+    for k, r in enumerate(ring_radii):  # loop over rings
+        on_ring = np.abs(dist - r) <= 1e-9 * max(1.0, r)
+        counts[k] = n = int(np.count_nonzero(on_ring))
+        if n < 8:  # too few vertices to resolve any wrinkle (sample_rings wants 8)
+            continue
+        theta = np.mod(np.arctan2(points[1, on_ring], points[0, on_ring]), 2 * np.pi / n)
+        ring = sample_rings(sampler, [r], n, float(np.min(theta)))[0]
+        c = np.fft.rfft(ring - ring.mean()) / n
+        top = min(m_max, n // 2)
+        power[k, :top + 1] = np.abs(c[:top + 1]) ** 2
+    return ring_radii, counts, power
