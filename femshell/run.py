@@ -44,6 +44,7 @@ def mesh_recipe(scene: Scene):
         elements_per_wavelength=scene.mesh.elements_per_wavelength,
         level=scene.mesh.level,
         punch_layer=scene.mesh.punch_layer,
+        layout=scene.mesh.layout,
         # the near-threshold band is refined only where a scene asks about wrinkles
         onset_band=(scene.wrinkling.follow or scene.outputs.stability
                     or scene.outputs.wrinkles),

@@ -127,6 +127,7 @@ class MeshSpec:
     elements_per_wavelength: float = 6.0
     level: int = 0
     punch_layer: bool = True
+    layout: str = "polar"
 
 
 @dataclass(frozen=True)
@@ -262,6 +263,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                            "flat punch's rim (width 2^(1/2)/tau): the force to < 1e-3, at the "
                            "cost of more triangles near the rim (the default scene, which "
                            "turns it off: 65.8k -> 76.8k, +17 %)"),
+        "layout": Key("str", "-", "polar", "polar | graded", "ring vertex counts: polar (doubling "
+                      "outward, rotation order 8: the discrete states carry m = 8, 16, ...) or "
+                      "graded (following the radius in multiples of a prime above m_max, zipped: "
+                      "no harmonic m <= m_max)", choices=("polar", "graded")),
     },
     "solver": {
         "tol": Key("float", "-", 1e-9, "[1e-14, 1e-3]", "Newton tolerance on the scaled residual "
