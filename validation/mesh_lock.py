@@ -13,7 +13,8 @@ point indenter; the 1D NT onset is delta_c = 3.6358 with m_c = 10):
    depths, below the onset;
 3. on rings of vertices near the radii, the azimuthal power of ``W - <W>`` per wave number
    (:func:`femshell.wrinkling.diagnostics.ring_spectrum`): the largest at ``1 <= m <= m_max``
-   and its ``m``;
+   and its ``m``, and the same up to ``m_show`` (default 64), beyond the wave numbers the mesh
+   is made to resolve;
 4. optionally (``--onset``) the onset on both meshes (:func:`femshell.wrinkling.find_onset`);
 5. writes ``report.md``, ``report.json`` and ``imprint.png`` (power against m on two rings,
    both meshes, at the deepest depth) into the output folder.
@@ -44,16 +45,20 @@ NT_DELTA_C, NT_M_C = 3.63579, 10
 FLOOR = 1e-36
 
 
-def imprint(model, states, radii, m_max):
-    """Per depth, per ring: the largest power of ``W - <W>`` at ``1 <= m <= m_max`` and its m."""
+def imprint(model, states, radii, m_max, m_show):
+    """Per depth, per ring: the largest power of ``W - <W>`` at ``1 <= m <= m_max`` and its m,
+    and the same up to ``m_show`` (beyond the wave numbers the mesh is made to resolve)."""
     rows = []
     for delta, x in states:
         rings, counts, power = ring_spectrum(model.mesh.p, model.nodal_deflection(x), radii,
-                                             m_max)
-        band = np.nan_to_num(power[:, 1:], nan=0.0)
+                                             max(m_max, m_show))
+        band = np.nan_to_num(power[:, 1:m_max + 1], nan=0.0)
+        wide = np.nan_to_num(power[:, 1:], nan=0.0)
         rows.append(dict(delta=float(delta), radii=rings.tolist(), counts=counts.tolist(),
                          max_power=band.max(axis=1).tolist(),
-                         max_m=(1 + band.argmax(axis=1)).tolist(), power=power.tolist()))
+                         max_m=(1 + band.argmax(axis=1)).tolist(),
+                         max_power_shown=wide.max(axis=1).tolist(),
+                         max_m_shown=(1 + wide.argmax(axis=1)).tolist(), power=power.tolist()))
     return rows
 
 
@@ -69,7 +74,7 @@ def run_mesh(layout, args):
     path = indent(model, constraints, x_p, args.depths, kind="point")
     states = [(0.0, x_p)] + [(record["delta"], x) for record, x in path]
     out = dict(layout=layout, quality=mesh_quality(mesh), rotation=mesh_rotation(mesh)[0],
-               imprint=imprint(model, states, args.radii, args.m_max))
+               imprint=imprint(model, states, args.radii, args.m_max, args.m_show))
     if args.onset:
         t1 = time.perf_counter()
         onset = find_onset(model, constraints, x_p, 1.1 * NT_DELTA_C, tol=1e-2,
@@ -81,8 +86,9 @@ def run_mesh(layout, args):
     return out
 
 
-def figure(results, path, rings=(0.6, 1.0)):
-    """Power against m at the deepest depth on two rings, both meshes, log scale."""
+def figure(results, path, m_max, rings=(0.6, 1.0)):
+    """Power against m at the deepest depth on two rings, both meshes, log scale (dotted:
+    ``m_max``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -93,11 +99,13 @@ def figure(results, path, rings=(0.6, 1.0)):
         for res, style in zip(results, ("o-", "s--")):
             last = res["imprint"][-1]
             k = int(np.argmin(np.abs(np.array(last["radii"]) - r)))
-            power = np.array(last["power"][k])[1:]
+            power = np.array(last["power"][k], dtype=float)[1:]
             m = np.arange(1, power.size + 1)
-            ax.semilogy(m, np.maximum(np.nan_to_num(power, nan=FLOOR), FLOOR), style, ms=3,
+            shown = np.isfinite(power)  # NaN: beyond the ring's resolution
+            ax.semilogy(m[shown], np.maximum(power[shown], FLOOR), style, ms=3,
                         label=f"{res['layout']} (rotation order {res['rotation']}, "
                               f"{last['counts'][k]} vertices)")
+        ax.axvline(m_max, color="0.5", lw=0.8, ls=":")
         ax.set_title(f"ring rho = {last['radii'][k]:.3f}, delta = {last['delta']:g}")
         ax.set_xlabel("azimuthal wave number m")
         ax.grid(True, which="major", alpha=0.3)
@@ -130,6 +138,16 @@ def report(results, args):
         for row in res["imprint"]:
             cells = " | ".join(f"{p:.1e} (m {m})" for p, m in zip(row["max_power"], row["max_m"]))
             lines.append(f"| {res['layout']} | {row['delta']:g} | {cells} |")
+    lines += ["", f"Largest power at 1 <= m <= {args.m_show} (its m) per ring, at the deepest "
+              "depth (beyond m_max: the polar mesh's harmonics of its local sector counts, the "
+              "graded mesh's multiples of its order):", "",
+              "| mesh | delta | " + " | ".join(f"rho {r:.3f}" for r in radii) + " |",
+              "|---|---|" + "---|" * len(radii)]
+    for res in results:
+        row = res["imprint"][-1]
+        cells = " | ".join(f"{p:.1e} (m {m})"
+                           for p, m in zip(row["max_power_shown"], row["max_m_shown"]))
+        lines.append(f"| {res['layout']} | {row['delta']:g} | {cells} |")
     if "onset" in results[0]:
         lines += ["", f"Onset (`find_onset`, tol 1e-2) against the 1D NT delta_c = {NT_DELTA_C} "
                   f"(m_c = {NT_M_C}):", "", "| mesh | delta_c | error | m_c | bracket | wall s |",
@@ -154,6 +172,8 @@ def main(argv=None):
     parser.add_argument("--m-max", type=int, default=24)
     parser.add_argument("--depths", type=float, nargs="+", default=[1.0, 2.0, 3.0, 3.4])
     parser.add_argument("--radii", type=float, nargs="+", default=[0.3, 0.6, 1.0, 1.5, 2.0, 3.0])
+    parser.add_argument("--m-show", type=int, default=64,
+                        help="largest m of the figure and of the wide table")
     parser.add_argument("--onset", action="store_true", help="also locate the onset")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(message)s")
@@ -167,7 +187,7 @@ def main(argv=None):
     (args.out / "report.json").write_text(json.dumps(dict(args={k: v for k, v in vars(args).items()
                                                                 if k != "out"},
                                                           results=slim), indent=1))
-    figure(results, args.out / "imprint.png")
+    figure(results, args.out / "imprint.png", args.m_max)
     (args.out / "report.md").write_text(report(results, args))
 
 
