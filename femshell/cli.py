@@ -146,6 +146,29 @@ def _cmd_scenes(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    """Run a sweep's members on Dask and gather table.csv and the figures."""
+    from femshell.sweep.execute import run_sweep
+    from femshell.sweep.spec import load_sweep, resolve_sweep_path
+
+    sweep = load_sweep(resolve_sweep_path(args.sweep))
+    out = Path(args.out) if args.out else Path("runs") / sweep.name
+    rows = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers,
+                     resume=args.resume, overwrite=args.overwrite)
+    failed = [r["folder"] for r in rows if r["status"] != "complete"]
+    print(f"femshell: sweep {sweep.name}: {len(rows) - len(failed)} of {len(rows)} member(s) "
+          f"complete; table in {out / 'table.csv'}")
+    return EXIT_NOT_CONVERGED if failed else 0
+
+
+def _cmd_sweeps(args) -> int:
+    from femshell.sweep.spec import packaged_sweeps
+
+    for name, path in packaged_sweeps().items():
+        print(f"{name:24s} {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="femshell",
@@ -196,6 +219,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     scenes = sub.add_parser("scenes", help="list the packaged scenes")
     scenes.set_defaults(func=_cmd_scenes)
+
+    sweep = sub.add_parser(
+        "sweep", help="run a family of scenes (a sweep file) on Dask",
+        description="Run every member of SWEEP (a sweep file or a packaged sweep's name) as a "
+                    "run folder in DIR/members/, on a Dask LocalCluster or on --scheduler, "
+                    "and gather DIR/table.csv and DIR/figures/.")
+    sweep.add_argument("sweep", metavar="SWEEP", help="sweep file (TOML) or packaged sweep name")
+    sweep.add_argument("--out", help="output folder (default: runs/<sweep name>)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running Dask scheduler (tcp://...) instead of a LocalCluster")
+    sweep.add_argument("--workers", type=int, metavar="N",
+                       help="LocalCluster workers (default: from the cores and the members' "
+                            "memory estimate)")
+    sweep.add_argument("--resume", action="store_true",
+                       help="skip the complete members in --out and resume the others")
+    sweep.add_argument("--overwrite", action="store_true",
+                       help="run again into a sweep folder, or write into a folder that is "
+                            "not a sweep's")
+    sweep.set_defaults(func=_cmd_sweep)
+
+    sweeps = sub.add_parser("sweeps", help="list the packaged sweeps")
+    sweeps.set_defaults(func=_cmd_sweeps)
     return parser
 
 

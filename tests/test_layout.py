@@ -14,6 +14,7 @@ LAYERS = {
     "femshell.atomic": 0,
     "femshell.fem": 1, "femshell.post": 2, "femshell.solve": 3, "femshell.wrinkling": 4,
     "femshell.io": 5, "femshell.run": 6, "femshell.cli": 7, "femshell": 8,
+    "femshell.sweep": 6,
 }
 
 

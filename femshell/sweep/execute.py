@@ -1,0 +1,225 @@
+"""Running a sweep's members on Dask: a LocalCluster by default, or a running scheduler.
+
+Each member is one ordinary run folder ``DIR/members/<name>/`` written by
+:func:`femshell.run.run_scene`, so ``femshell status`` and ``femshell render`` work on it.  The
+members are plain function calls (``client.submit(run_member, ...)``), so a worker started as
+``dask worker ADDRESS --nthreads 1`` runs them: no custom resources are needed.
+
+The worker count of a LocalCluster comes from the cores and from each member's memory estimate
+(:func:`member_memory`): two large members never share a machine that cannot hold both.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import time
+from pathlib import Path
+
+from femshell.io.rundir import RunDirError, _refuse_foreign_folder, read_summary
+from femshell.sweep.gather import gather_results, read_table, sweep_figures, write_table
+from femshell.sweep.spec import Member, Sweep
+
+__all__ = ["BYTES_PER_TRIANGLE", "FINISHED", "member_memory", "member_triangles", "run_member",
+           "run_sweep", "worker_count"]
+
+#: peak resident memory of a member per mesh triangle (Morley + P2, the stability check of
+#: every step and the onset bisection included): the slope of the peak RSS between the
+#: tau = 50 (3.8k triangles, 313 MB) and tau = 188 (9.8k, 589 MB) members of paper-nt-scaling
+BYTES_PER_TRIANGLE = 48_000
+
+#: a member's memory before its mesh: the interpreter, numpy / scipy / scikit-fem, MKL
+MEMBER_BASE_BYTES = 150_000_000
+
+#: a member's summary statuses that count as finished: a scene with stability and no follow
+#: stops at its located onset, which is what a threshold sweep asks of it
+FINISHED = ("complete", "stopped at the onset")
+
+#: one BLAS / PARDISO thread per member: two members must not fight over the same cores
+THREAD_ENV = {"MKL_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+
+#: the marker that makes a folder a sweep folder (its --out may be reused with --resume)
+SWEEP_FILE = "sweep.toml"
+
+
+def member_triangles(scene) -> int:
+    """Triangles of a member's mesh (built, not cached: a polar mesh takes a fraction of a
+    second)."""
+    from femshell.fem.mesh import polar_mesh
+    from femshell.run import mesh_recipe
+
+    return int(polar_mesh(mesh_recipe(scene)).t.shape[1])
+
+
+def member_memory(scene) -> int:
+    """Estimated peak memory of a member, bytes: :data:`MEMBER_BASE_BYTES` + its triangles x
+    :data:`BYTES_PER_TRIANGLE` (the tau = 1888 member of paper-nt-scaling, 78k triangles:
+    3.9 GB)."""
+    return MEMBER_BASE_BYTES + member_triangles(scene) * BYTES_PER_TRIANGLE
+
+
+def worker_count(largest_bytes: int, requested: int | None = None) -> int:
+    """Workers of a LocalCluster: ``requested``, or min(cores, available memory / the largest
+    member's estimate), at least 1."""
+    if requested:
+        return int(requested)
+    import psutil
+
+    by_memory = psutil.virtual_memory().available // max(largest_bytes, 1)
+    return max(1, min(os.cpu_count() or 1, int(by_memory)))
+
+
+def run_member(scene, folder: str, resume: bool = False, overwrite: bool = False) -> dict:
+    """Run one member into ``folder`` (on a worker); never raises for a member's failure.
+
+    Returns ``dict(status, run_status, wall_s, error)``: ``status`` is "complete" for a member
+    that finished (its summary status in :data:`FINISHED`), else "failed" with the error.
+    """
+    for key, value in THREAD_ENV.items():
+        os.environ.setdefault(key, value)
+    from femshell.run import ThresholdReached, run_scene
+
+    t0 = time.perf_counter()
+    error = None
+    try:
+        run_scene(scene, folder, resume=resume, overwrite=overwrite)
+    except ThresholdReached:
+        pass
+    except Exception as err:  # noqa: BLE001 - a member's failure is reported, the rest go on
+        error = f"{type(err).__name__}: {err}"
+    try:
+        run_status = read_summary(folder).get("status")
+    except RunDirError:
+        run_status = None
+    finished = error is None and run_status in FINISHED
+    return {"status": "complete" if finished else "failed", "run_status": run_status,
+            "wall_s": time.perf_counter() - t0, "error": error}
+
+
+def _member_state(folder: Path) -> str:
+    """"finished", "resumable" (a run folder that did not finish) or "new"."""
+    if not (folder / "scene.toml").is_file():
+        return "new"
+    try:
+        status = read_summary(folder).get("status")
+    except RunDirError:
+        return "resumable"
+    return "finished" if status in FINISHED else "resumable"
+
+
+def prepare_out(sweep: Sweep, out: Path, resume: bool, overwrite: bool) -> None:
+    """Make ``out`` the sweep's folder, with the rules of ``femshell run --out``: a folder that
+    holds another sweep, or files but no sweep, is refused unless ``--resume`` / ``--overwrite``."""
+    marker = out / SWEEP_FILE
+    if marker.is_file():
+        if not (resume or overwrite):
+            raise RunDirError(f"output folder {str(out)!r} already holds a sweep: pass --resume "
+                              "to continue it, --overwrite to run it again, or choose another "
+                              "--out")
+    elif resume:
+        raise RunDirError(f"nothing to resume in {str(out)!r}: it has no {SWEEP_FILE}")
+    elif not overwrite:
+        _refuse_foreign_folder(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "members").mkdir(exist_ok=True)
+    if sweep.source:
+        shutil.copyfile(sweep.source, marker)
+    else:
+        marker.write_text(f"name = {sweep.name!r}\n", encoding="utf-8")
+
+
+def _client(scheduler: str | None, n_workers: int, memory_per_worker: int | None):
+    """A dask.distributed Client: on ``scheduler``, or on a new LocalCluster of ``n_workers``
+    processes of one thread each (loopback only, a free dashboard port)."""
+    from distributed import Client, LocalCluster
+
+    logging.getLogger("distributed").setLevel(logging.WARNING)  # one line per member instead
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                           memory_limit=memory_per_worker or "auto", env=dict(THREAD_ENV))
+    return Client(cluster), cluster
+
+
+def _bar(done: int, total: int, width: int = 30) -> str:
+    filled = round(width * done / max(total, 1))
+    return f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total}"
+
+
+def run_sweep(sweep: Sweep, out, scheduler: str | None = None, workers: int | None = None,
+              resume: bool = False, overwrite: bool = False, echo=print) -> list[dict]:
+    """Run every member of ``sweep`` into ``out/members`` and gather ``out/table.csv`` and
+    ``out/figures``; return the table's rows.  A failed member is reported, the rest go on."""
+    from distributed import as_completed
+
+    out = Path(out)
+    prepare_out(sweep, out, resume, overwrite)
+    results: dict[str, dict] = {}
+    previous = read_table(out) if resume else {}
+    todo: list[tuple[Member, bool]] = []
+    for member in sweep.members:
+        state = _member_state(out / "members" / member.name) if resume else "new"
+        if state == "finished":
+            results[member.name] = {"status": "complete", "skipped": True,
+                                    "wall_s": previous.get(member.name, {}).get("wall_s")}
+            echo(f"sweep: {member.name}: complete, skipped")
+        else:
+            todo.append((member, state == "resumable"))
+    largest = max((member_memory(m.scene) for m, _ in todo), default=0)
+    n = worker_count(largest, workers)
+    memory = None
+    if not scheduler:
+        import psutil
+
+        memory = int(psutil.virtual_memory().total // n)
+    write_table(out, sweep, gather_results(sweep, out, results))
+    if todo:
+        _submit_all(sweep, out, todo, results, scheduler, n, memory, overwrite, echo,
+                    as_completed)
+    rows = gather_results(sweep, out, results)
+    write_table(out, sweep, rows)
+    for path in sweep_figures(sweep, out, rows):
+        echo(f"sweep: figure {path}")
+    return rows
+
+
+def _submit_all(sweep, out, todo, results, scheduler, n, memory, overwrite, echo, as_completed):
+    client, cluster = _client(scheduler, n, memory)
+    try:
+        where = scheduler or f"a LocalCluster of {n} worker(s)"
+        echo(f"sweep: {len(todo)} member(s) on {where}; dashboard {client.dashboard_link}")
+        futures = {}
+        for member, resumable in todo:
+            folder = str((out / "members" / member.name).resolve())
+            future = client.submit(run_member, member.scene, folder, resume=resumable,
+                                   overwrite=overwrite and not resumable, pure=False,
+                                   key=f"{sweep.name}-{member.name}-{time.time_ns()}")
+            futures[future] = member.name
+        done = len(sweep.members) - len(todo)
+        for future in as_completed(futures):
+            name = futures[future]
+            try:
+                result = future.result()
+            except Exception as err:  # noqa: BLE001 - a lost worker: the member failed
+                result = {"status": "failed", "run_status": None, "wall_s": None,
+                          "error": f"{type(err).__name__}: {err}"}
+            results[name] = result
+            done += 1
+            echo(_member_line(name, result))
+            echo(f"sweep: {_bar(done, len(sweep.members))}")
+            write_table(out, sweep, gather_results(sweep, out, results))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _member_line(name: str, result: dict) -> str:
+    wall = f" in {result['wall_s']:.1f} s" if result.get("wall_s") is not None else ""
+    line = f"sweep: {name}: {result['status']} ({result.get('run_status')}){wall}"
+    if result.get("error"):
+        line += f": {result['error']}"
+    return line
+
