@@ -212,3 +212,25 @@ def test_the_packaged_sweeps_are_valid_and_listed(capsys):
     assert "paper-nt-scaling" in listed and "nt-cap" not in listed
     assert main(["scenes"]) == 0
     assert "nt-cap" not in capsys.readouterr().out
+
+
+def test_the_scaling_figures_are_drawn_from_the_table(tmp_path):
+    """The NT figure (onsets beside a cached 1D NT reference) and the FT figure (counted m)."""
+    import dataclasses
+
+    from femshell.sweep.gather import NT_CACHE, _nt_key, sweep_figures
+
+    sweep = load_sweep(packaged_sweeps()["paper-nt-scaling"])
+    sweep = dataclasses.replace(sweep, members=sweep.members[:3])
+    cache = {"delta_c_inf nu=0.3": 2.52}
+    rows = []
+    for i, member in enumerate(sweep.members):
+        tau = member.scene.shell.tau
+        cache[_nt_key(member.scene)] = {"tau": tau, "delta_c": 2.52 + 3 * tau ** (-2 / 3),
+                                        "m_c": round(0.5 * tau ** (2 / 3))}
+        rows.append({"m_c": 10 + 4 * i, "delta_c": 2.6 + 0.4 / (i + 1),
+                     "m_median@5": 20 + i, "m_max@5": 30 + i})
+    (tmp_path / NT_CACHE).write_text(json.dumps(cache), encoding="utf-8")
+    written = sweep_figures(sweep, tmp_path, rows)
+    assert [p.name for p in written] == ["nt-scaling.png", "ft-scaling.png"]
+    assert all(p.stat().st_size > 0 for p in written)
