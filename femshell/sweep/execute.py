@@ -155,6 +155,7 @@ def run_sweep(sweep: Sweep, out, scheduler: str | None = None, workers: int | No
     from distributed import as_completed
 
     out = Path(out)
+    t0 = time.perf_counter()
     prepare_out(sweep, out, resume, overwrite)
     results: dict[str, dict] = {}
     previous = read_table(out) if resume else {}
@@ -180,6 +181,9 @@ def run_sweep(sweep: Sweep, out, scheduler: str | None = None, workers: int | No
                     as_completed)
     rows = gather_results(sweep, out, results)
     write_table(out, sweep, rows)
+    own = sum(float(r["wall_s"]) for r in rows if r["wall_s"] != "")
+    echo(f"sweep: {time.perf_counter() - t0:.1f} s of wall time; the members' own times sum "
+         f"to {own:.1f} s")
     for path in sweep_figures(sweep, out, rows):
         echo(f"sweep: figure {path}")
     return rows
