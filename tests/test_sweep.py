@@ -215,7 +215,8 @@ def test_the_packaged_sweeps_are_valid_and_listed(capsys):
 
 
 def test_the_scaling_figures_are_drawn_from_the_table(tmp_path):
-    """The NT figure (onsets beside a cached 1D NT reference) and the FT figure (counted m)."""
+    """The NT figure (onsets beside a cached 1D NT reference, one tau without a 1D onset) and
+    the FT figure (counted m)."""
     import dataclasses
 
     from femshell.sweep.gather import NT_CACHE, _nt_key, sweep_figures
@@ -230,6 +231,7 @@ def test_the_scaling_figures_are_drawn_from_the_table(tmp_path):
                                         "m_c": round(0.5 * tau ** (2 / 3))}
         rows.append({"m_c": 10 + 4 * i, "delta_c": 2.6 + 0.4 / (i + 1),
                      "m_median@5": 20 + i, "m_max@5": 30 + i})
+    cache[_nt_key(sweep.members[0].scene)] = {"tau": 50.0, "error": "RuntimeError: no onset"}
     (tmp_path / NT_CACHE).write_text(json.dumps(cache), encoding="utf-8")
     written = sweep_figures(sweep, tmp_path, rows)
     assert [p.name for p in written] == ["nt-scaling.png", "ft-scaling.png"]

@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
 import math
 from pathlib import Path
 
@@ -30,6 +31,8 @@ from femshell.io.rundir import RunDirError, read_summary
 
 __all__ = ["gather_results", "member_row", "nt_reference", "read_table", "sweep_figures",
            "write_table"]
+
+log = logging.getLogger(__name__)
 
 TABLE = "table.csv"
 NT_CACHE = "nt_reference.json"
@@ -129,9 +132,10 @@ def _nt_key(scene) -> str:
 
 
 def nt_reference(out, scenes) -> dict:
-    """The 1D NT onset of each scene's shell and indenter (``{key: {tau, delta_c, m_c}}``) and
-    the membrane threshold ``delta_c_inf`` of each nu; computed once, cached in
-    ``out/nt_reference.json`` (each NT onset costs tens of seconds)."""
+    """The 1D NT onset of each scene's shell and indenter (``{key: {tau, delta_c, m_c}}``, or
+    ``{key: {tau, error}}`` where the 1D analysis finds none) and the membrane threshold
+    ``delta_c_inf`` of each nu; computed once, cached in ``out/nt_reference.json`` (each NT
+    onset costs tens of seconds)."""
     from femshell.reference.axisym import delta_c_membrane
     from femshell.reference.near_threshold import near_threshold_onset
 
@@ -143,10 +147,14 @@ def nt_reference(out, scenes) -> dict:
             cache[nu] = delta_c_membrane(scene.shell.nu)
         if key not in cache:
             ind = scene.indenter
-            onset = near_threshold_onset(scene.shell.tau, scene.shell.nu,
-                                         cap_radius=scene.shell.cap_radius, indenter=ind.kind,
-                                         punch_radius=ind.radius or None)
-            cache[key] = {"tau": scene.shell.tau, "delta_c": onset.delta_c, "m_c": onset.m_c}
+            cache[key] = {"tau": scene.shell.tau}
+            try:
+                onset = near_threshold_onset(scene.shell.tau, scene.shell.nu,
+                                             cap_radius=scene.shell.cap_radius,
+                                             indenter=ind.kind, punch_radius=ind.radius or None)
+                cache[key].update(delta_c=onset.delta_c, m_c=onset.m_c)
+            except (RuntimeError, ValueError) as err:  # no 1D onset here: the 2D point alone
+                cache[key]["error"] = f"{type(err).__name__}: {err}"
         write_atomic(path, json.dumps(cache, indent=2) + "\n")
     return cache
 
@@ -161,7 +169,11 @@ def sweep_figures(sweep, out, rows: list[dict]) -> list[Path]:
     written = []
     for name, draw in (("force.png", _force_figure), ("nt-scaling.png", _nt_figure),
                        ("ft-scaling.png", _ft_figure)):
-        fig = draw(sweep, out, rows)
+        try:
+            fig = draw(sweep, out, rows)
+        except (ValueError, RuntimeError, KeyError, OSError) as err:  # the table stays
+            log.warning("sweep: figure %s not drawn: %s: %s", name, type(err).__name__, err)
+            continue
         if fig is not None:
             written.append(save_figure(fig, out / "figures" / name))
     return written
@@ -200,12 +212,12 @@ def _nt_figure(sweep, out, rows):
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
     a.loglog(tau[order], np.array([_number(r["m_c"]) for _, r in found])[order], "o",
              label="2D (this sweep)")
-    a.loglog(tau[order], np.array([n["m_c"] for n in nt])[order], "s--", mfc="none",
-             label="1D NT analysis")
+    a.loglog(tau[order], np.array([n.get("m_c", np.nan) for n in nt])[order], "s--",
+             mfc="none", label="1D NT analysis")
     b.loglog(tau[order], (np.array([_number(r["delta_c"]) for _, r in found]) - inf)[order],
              "o", label="2D (this sweep)")
-    b.loglog(tau[order], (np.array([n["delta_c"] for n in nt]) - inf)[order], "s--",
-             mfc="none", label="1D NT analysis")
+    b.loglog(tau[order], (np.array([n.get("delta_c", np.nan) for n in nt]) - inf)[order],
+             "s--", mfc="none", label="1D NT analysis")
     a.set_ylabel(r"$m_c$")
     b.set_ylabel(r"$\delta_c - \delta_c^\infty$")
     for ax in (a, b):
