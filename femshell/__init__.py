@@ -17,7 +17,9 @@ Layout (each subpackage imports only those before it; none imports the command l
 - :mod:`femshell.solve` -- damped Newton, the loading path, stability;
 - :mod:`femshell.wrinkling` -- onset, branch switch, following past the threshold;
 - :mod:`femshell.io` -- scenes, run folders, VTK, figures, renders, progress;
-- :mod:`femshell.run` and :mod:`femshell.cli` -- a scene run end to end, the command line.
+- :mod:`femshell.run` and :mod:`femshell.sweep` -- a scene run end to end, a family of them on
+  Dask;
+- :mod:`femshell.cli` -- the command line.
 
 The names below are the public API, imported on first use so that ``import femshell`` stays
 light.
