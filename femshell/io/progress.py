@@ -9,13 +9,12 @@ pace of the last steps.  It never writes, so it may be called while the run goes
 
 from __future__ import annotations
 
-import csv
 import time
 from pathlib import Path
 
 import numpy as np
 
-from femshell.io.rundir import read_pending, read_summary
+from femshell.io.rundir import read_pending, read_step_rows, read_summary
 
 #: columns of the last steps' table, in this order, where the run has them
 STEP_TABLE = (("step", "step", "d"), ("delta", "delta", ".6g"), ("newton", "newton_iterations", "d"),
@@ -85,11 +84,7 @@ def run_progress(run_dir, last: int = 5) -> dict:
     """
     run_dir = Path(run_dir)
     summary = read_summary(run_dir)
-    steps = run_dir / "steps.csv"
-    rows = []
-    if steps.is_file():
-        with open(steps, newline="", encoding="utf-8") as handle:
-            rows = list(csv.DictReader(handle))
+    steps, rows = run_dir / "steps.csv", read_step_rows(run_dir)
     stages = {}
     for stage in ("pressurize", "indent"):
         these = [r for r in rows if r.get("stage") == stage]

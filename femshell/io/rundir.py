@@ -56,6 +56,16 @@ def read_summary(run_dir) -> dict:
 PENDING_ARRAYS = PendingAttempt.ARRAYS
 
 
+def read_step_rows(run_dir, stage: str | None = None) -> list[dict]:
+    """The rows of ``run_dir/steps.csv`` as text dicts, oldest first (only those of ``stage``
+    when given); ``[]`` when the run has written none yet."""
+    path = Path(run_dir) / "steps.csv"
+    if not path.is_file():
+        return []
+    with path.open(newline="", encoding="utf-8") as f:
+        return [dict(r) for r in csv.DictReader(f) if stage is None or r.get("stage") == stage]
+
+
 def read_pending(run_dir, states: bool = True) -> PendingAttempt | None:
     """The record of ``run_dir/states/pending.npz`` (:meth:`RunDir.save_pending`), or None;
     with ``states`` its arrays too (else they read None)."""
@@ -141,10 +151,7 @@ class RunDir:
 
     # ---------------------------------------------------------------- reading back
     def _load_existing(self) -> None:
-        steps = self.path / "steps.csv"
-        if steps.exists():
-            with steps.open(newline="", encoding="utf-8") as f:
-                self.rows = [dict(r) for r in csv.DictReader(f)]
+        self.rows = read_step_rows(self.path)
         summary = self.path / "summary.json"
         if summary.exists():
             self.summary = json.loads(summary.read_text(encoding="utf-8"))

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from femshell.atomic import write_atomic
-from femshell.io.rundir import RunDirError, read_summary
+from femshell.io.rundir import RunDirError, read_step_rows, read_summary
 
 __all__ = ["gather_results", "member_row", "nt_reference", "read_table", "sweep_figures",
            "write_table"]
@@ -36,14 +36,6 @@ log = logging.getLogger(__name__)
 
 TABLE = "table.csv"
 NT_CACHE = "nt_reference.json"
-
-
-def _indent_rows(folder: Path) -> list[dict]:
-    path = folder / "steps.csv"
-    if not path.is_file():
-        return []
-    with path.open(newline="", encoding="utf-8") as handle:
-        return [r for r in csv.DictReader(handle) if r.get("stage") == "indent"]
 
 
 def _wrinkle_summary(folder: Path) -> dict:
@@ -79,7 +71,7 @@ def member_row(member, out: Path, result: dict | None) -> dict:
     onset = summary.get("onset") or {}
     row["delta_c"] = onset.get("delta_c", "")
     row["m_c"] = onset.get("m_c", "") if onset.get("m_c", 0) else ""
-    steps = _indent_rows(folder)
+    steps = read_step_rows(folder, "indent")
     row["delta"] = float(steps[-1]["delta"]) if steps else ""
     row["force"] = float(steps[-1]["force"]) if steps else ""
     row.update(_wrinkle_summary(folder))
@@ -182,7 +174,8 @@ def sweep_figures(sweep, out, rows: list[dict]) -> list[Path]:
 def _force_figure(sweep, out, rows):
     import matplotlib.pyplot as plt
 
-    curves = [(m.name, _indent_rows(out / "members" / m.name)) for m in sweep.members]
+    curves = [(m.name, read_step_rows(out / "members" / m.name, "indent"))
+              for m in sweep.members]
     curves = [(n, r) for n, r in curves if r]
     if not curves:
         return None
