@@ -299,10 +299,17 @@ def _guard(scene, run, model, constraints, x_p, rows):
 
     guard = StabilityGuard(model, constraints, x_p, kind=scene.indenter.kind,
                            punch_radius=scene.indenter.radius or None)
-    stable = [(0.0, x_p)] + [(float(r["delta"]), run.load_state(int(r["step"]))["state"])
-                             for r in rows[-2:]]
-    guard.previous, guard.stable = (stable[-2] if len(stable) > 1 else None), stable[-1]
+    if rows:
+        guard.previous, guard.stable = _last_stable_steps(run, x_p, rows)
     return guard
+
+
+def _last_stable_steps(run, x_p, rows):
+    """``(previous, last)`` as ``(delta, x)`` of the last two converged indentation ``rows``
+    on disk (previous: the pressurized state at delta = 0 when there is one row), for a
+    resumed run whose steps were all stable."""
+    stable = [(float(r["delta"]), run.load_state(int(r["step"]))["state"]) for r in rows[-2:]]
+    return (stable[0] if len(stable) > 1 else (0.0, x_p)), stable[-1]
 
 
 def _stop_at_onset(scene, run, model, constraints, x_p, crossed):
@@ -341,10 +348,7 @@ def _follower(scene, run, model, constraints, x_p, rows):
                                     and str(r.get("negative_eigenvalues", "0")) in ("0", "")
                                     for r in rows)
         if state["axisymmetric"]:
-            stable = [(float(r["delta"]), run.load_state(int(r["step"]))["state"])
-                      for r in rows[-2:]]
-            state["stable"] = stable[-1]
-            state["previous_stable"] = stable[0] if len(stable) > 1 else (0.0, x_p)
+            state["previous_stable"], state["stable"] = _last_stable_steps(run, x_p, rows)
     run.write_summary(wrinkling=dict(follow=True, locate_onset=w.locate_onset,
                                      onset_tol=w.onset_tol, imperfection=w.imperfection,
                                      amplitude=w.amplitude, seed=w.seed,
