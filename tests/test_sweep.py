@@ -236,3 +236,17 @@ def test_the_scaling_figures_are_drawn_from_the_table(tmp_path):
     written = sweep_figures(sweep, tmp_path, rows)
     assert [p.name for p in written] == ["nt-scaling.png", "ft-scaling.png"]
     assert all(p.stat().st_size > 0 for p in written)
+
+
+def test_members_start_only_while_their_memory_estimates_fit():
+    """The LocalCluster's admission rule: a member starts beside the running ones only if the
+    estimates fit the budget; alone it always starts; a remote scheduler has no budget."""
+    from femshell.sweep.execute import admitted
+
+    gb = 1_000_000_000
+    assert admitted(15 * gb, [], 20 * gb)
+    assert admitted(30 * gb, [], 20 * gb)
+    assert admitted(4 * gb, [15 * gb], 20 * gb)
+    assert not admitted(6 * gb, [15 * gb], 20 * gb)
+    assert not admitted(1 * gb, [15 * gb, 4 * gb, 0.5 * gb], 20 * gb)
+    assert admitted(60 * gb, [15 * gb], None)

@@ -5,8 +5,10 @@ Each member is one ordinary run folder ``DIR/members/<name>/`` written by
 members are plain function calls (``client.submit(run_member, ...)``), so a worker started as
 ``dask worker ADDRESS --nthreads 1`` runs them: no custom resources are needed.
 
-The worker count of a LocalCluster comes from the cores and from each member's memory estimate
-(:func:`member_memory`): two large members never share a machine that cannot hold both.
+On a LocalCluster the members are submitted largest first (longest first shortens the sweep),
+and a member is submitted only while the estimates (:func:`member_memory`) of the members
+running beside it fit the machine's memory: two large members never share a machine that cannot
+hold both, yet one large member does not make the small ones wait for each other.
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ from femshell.io.rundir import RunDirError, _refuse_foreign_folder, read_summary
 from femshell.sweep.gather import gather_results, read_table, sweep_figures, write_table
 from femshell.sweep.spec import Member, Sweep
 
-__all__ = ["BYTES_PER_TRIANGLE", "FINISHED", "member_memory", "member_triangles", "run_member",
-           "run_sweep", "worker_count"]
+__all__ = ["BYTES_PER_TRIANGLE", "FINISHED", "admitted", "member_memory", "member_triangles",
+           "memory_budget", "run_member", "run_sweep", "worker_count"]
 
 #: peak resident memory of a member per mesh triangle (Morley + P2, the stability check of
 #: every step and the onset bisection included): the slope of the peak RSS between the
@@ -59,15 +61,31 @@ def member_memory(scene) -> int:
     return MEMBER_BASE_BYTES + member_triangles(scene) * BYTES_PER_TRIANGLE
 
 
-def worker_count(largest_bytes: int, requested: int | None = None) -> int:
-    """Workers of a LocalCluster: ``requested``, or min(cores, available memory / the largest
-    member's estimate), at least 1."""
+def worker_count(smallest_bytes: int, requested: int | None = None) -> int:
+    """Workers of a LocalCluster: ``requested``, or min(cores, available memory / the smallest
+    member's estimate), at least 1 (which members may run together is :func:`admitted`'s
+    decision)."""
     if requested:
         return int(requested)
     import psutil
 
-    by_memory = psutil.virtual_memory().available // max(largest_bytes, 1)
+    by_memory = psutil.virtual_memory().available // max(smallest_bytes, 1)
     return max(1, min(os.cpu_count() or 1, int(by_memory)))
+
+
+def memory_budget() -> int:
+    """Bytes the members of a LocalCluster may hold together: 90 % of the memory available now
+    (the rest for the scheduler, the workers' own processes and the page cache)."""
+    import psutil
+
+    return int(0.9 * psutil.virtual_memory().available)
+
+
+def admitted(estimate: int, running: list[int], budget: int | None) -> bool:
+    """Whether a member of ``estimate`` bytes may start beside members of ``running`` bytes:
+    always when nothing runs (a member larger than the budget runs alone) or without a budget
+    (a remote scheduler: its workers manage their own memory), else if the sum fits."""
+    return budget is None or not running or sum(running) + estimate <= budget
 
 
 def run_member(scene, folder: str, resume: bool = False, overwrite: bool = False) -> dict:
@@ -168,17 +186,14 @@ def run_sweep(sweep: Sweep, out, scheduler: str | None = None, workers: int | No
             echo(f"sweep: {member.name}: complete, skipped")
         else:
             todo.append((member, state == "resumable"))
-    largest = max((member_memory(m.scene) for m, _ in todo), default=0)
-    n = worker_count(largest, workers)
-    memory = None
-    if not scheduler:
-        import psutil
-
-        memory = int(psutil.virtual_memory().total // n)
+    estimates = {m.name: member_memory(m.scene) for m, _ in todo}
+    todo.sort(key=lambda item: -estimates[item[0].name])
+    n = worker_count(min(estimates.values(), default=0), workers)
+    budget = None if scheduler else memory_budget()
     write_table(out, sweep, gather_results(sweep, out, results))
     if todo:
-        _submit_all(sweep, out, todo, results, scheduler, n, memory, overwrite, echo,
-                    as_completed)
+        _submit_all(sweep, out, todo, results, (scheduler, n, budget, estimates), overwrite,
+                    echo, as_completed)
     rows = gather_results(sweep, out, results)
     write_table(out, sweep, rows)
     own = sum(float(r["wall_s"]) for r in rows if r["wall_s"] != "")
@@ -189,35 +204,59 @@ def run_sweep(sweep: Sweep, out, scheduler: str | None = None, workers: int | No
     return rows
 
 
-def _submit_all(sweep, out, todo, results, scheduler, n, memory, overwrite, echo, as_completed):
-    client, cluster = _client(scheduler, n, memory)
+def _submit_all(sweep, out, todo, results, where, overwrite, echo, as_completed):
+    """Submit ``todo`` (largest first) as workers and the memory budget allow, and gather each
+    member as it finishes.  ``where = (scheduler, n_workers, budget, estimates)``."""
+    scheduler, n, budget, estimates = where
+    client, cluster = _client(scheduler, n, None if budget is None else budget)
     try:
-        where = scheduler or f"a LocalCluster of {n} worker(s)"
-        echo(f"sweep: {len(todo)} member(s) on {where}; dashboard {client.dashboard_link}")
-        futures = {}
-        for member, resumable in todo:
-            folder = str((out / "members" / member.name).resolve())
-            future = client.submit(run_member, member.scene, folder, resume=resumable,
-                                   overwrite=overwrite and not resumable, pure=False,
-                                   key=f"{sweep.name}-{member.name}-{time.time_ns()}")
-            futures[future] = member.name
+        place = scheduler or f"a LocalCluster of {n} worker(s)"
+        echo(f"sweep: {len(todo)} member(s) on {place}; dashboard {client.dashboard_link}")
+        waiting, running, names = list(todo), {}, {}
         done = len(sweep.members) - len(todo)
-        for future in as_completed(futures):
-            name = futures[future]
-            try:
-                result = future.result()
-            except Exception as err:  # noqa: BLE001 - a lost worker: the member failed
-                result = {"status": "failed", "run_status": None, "wall_s": None,
-                          "error": f"{type(err).__name__}: {err}"}
-            results[name] = result
+        pool = as_completed()
+
+        def submit_what_fits():
+            # first fit, largest first: a member too large to start now does not hold back
+            # the smaller ones behind it
+            for item in list(waiting):
+                if not scheduler and len(running) >= n:
+                    break
+                member, resumable = item
+                if not admitted(estimates[member.name], list(running.values()), budget):
+                    continue
+                waiting.remove(item)
+                folder = str((out / "members" / member.name).resolve())
+                future = client.submit(run_member, member.scene, folder, resume=resumable,
+                                       overwrite=overwrite and not resumable, pure=False,
+                                       key=f"{sweep.name}-{member.name}-{time.time_ns()}")
+                names[future.key] = member.name
+                running[future.key] = estimates[member.name]
+                pool.add(future)
+
+        submit_what_fits()
+        for future in pool:
+            running.pop(future.key)
+            name = names[future.key]
+            results[name] = _member_result(future)
             done += 1
-            echo(_member_line(name, result))
+            echo(_member_line(name, results[name]))
             echo(f"sweep: {_bar(done, len(sweep.members))}")
             write_table(out, sweep, gather_results(sweep, out, results))
+            submit_what_fits()
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _member_result(future) -> dict:
+    """A finished future's member result; a lost worker counts as the member's failure."""
+    try:
+        return future.result()
+    except Exception as err:  # noqa: BLE001 - a lost worker: the member failed
+        return {"status": "failed", "run_status": None, "wall_s": None,
+                "error": f"{type(err).__name__}: {err}"}
 
 
 def _member_line(name: str, result: dict) -> str:
