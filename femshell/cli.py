@@ -230,8 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", metavar="ADDRESS",
                        help="a running Dask scheduler (tcp://...) instead of a LocalCluster")
     sweep.add_argument("--workers", type=int, metavar="N",
-                       help="LocalCluster workers (default: from the cores and the members' "
-                            "memory estimate)")
+                       help="LocalCluster workers (default: the cores; members start while "
+                            "their memory estimates fit)")
     sweep.add_argument("--resume", action="store_true",
                        help="skip the complete members in --out and resume the others")
     sweep.add_argument("--overwrite", action="store_true",
