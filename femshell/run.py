@@ -371,7 +371,8 @@ class StepOutputs:
     - ``[outputs] stability``: the count of negative eigenvalues of the reduced tangent (inertia)
       and the lowest eigenvalue (Jacobi metric) of every step, as steps.csv columns.
     - ``[outputs] vtk``: one .vtu of P1 point fields per saved depth, indexed by ``shell.pvd``.
-    - ``[outputs] wrinkles``: ring-by-ring wrinkle counts of each saved depth in ``wrinkles.csv``.
+    - ``[outputs] wrinkles``: ring-by-ring wrinkle counts of each saved depth in ``wrinkles.csv``
+      and the rings' azimuthal spectra of W and the MPS in ``spectra.npz``.
     - ``[outputs] plots``: figures and renders once the path is done.
     """
 
@@ -386,6 +387,9 @@ class StepOutputs:
 
             with wr.open(newline="", encoding="utf-8") as f:
                 self.wrinkle_rows = list(csv.DictReader(f))
+        from femshell.io.spectra import SPECTRA_FILE, read_spectra
+
+        self.spectra = read_spectra(run.path / SPECTRA_FILE)
         if scene.outputs.vtk:
             from femshell.io.export import VtkSeries
 
@@ -448,6 +452,7 @@ class StepOutputs:
                                  if abs(float(r["delta"]) - delta) > 1e-12]
             self.wrinkle_rows += count.to_rows(delta=delta)
             self._write_wrinkles()
+            self._write_spectra(x, delta)
             zone = (count.inner_radius, count.outer_radius)
             log.info("wrinkles at delta %g: %d of %d rings wrinkled, zone %.3g..%.3g, m %s",
                      delta, int(count.wrinkled.sum()), count.rho.size, zone[0], zone[1],
@@ -465,6 +470,17 @@ class StepOutputs:
         writer.writerows(self.wrinkle_rows)
         self.run.write_text("wrinkles.csv", buf.getvalue())
         self._written("wrinkles.csv")
+
+    def _write_spectra(self, x, delta: float) -> None:
+        from femshell.io.scene import resolved_m_max
+        from femshell.io.spectra import SPECTRA_FILE, state_spectra, write_spectra
+
+        out = self.scene.outputs
+        self.spectra = [e for e in self.spectra if abs(float(e["delta"]) - delta) > 1e-12]
+        self.spectra.append(state_spectra(self.model, x, delta, resolved_m_max(self.scene),
+                                          fiber=out.fiber, sampling=out.sampling))
+        write_spectra(self.run.path / SPECTRA_FILE, self.spectra)
+        self._written(SPECTRA_FILE)
 
     def finish(self) -> None:
         if not self.scene.outputs.plots:

@@ -30,7 +30,7 @@ wrinkles = true
 """
 
 FIGURES = {"force_indentation.png", "wave_number_profiles.png", "normalized_wave_number.png",
-           "mps_rings.png"}
+           "mps_rings.png", "ring_spectra.png"}
 
 
 @pytest.fixture(scope="module")

@@ -49,6 +49,7 @@ __all__ = [
     "plot_force_indentation",
     "plot_mps_rings",
     "plot_normalized",
+    "plot_ring_spectra",
     "plot_wave_number_profiles",
     "plot_wave_number_scaling",
     "read_steps",
@@ -331,6 +332,56 @@ def plot_wave_number_profiles(rows_by_delta, tau, m_nt=None, theory_curves=True,
     ax.set_ylim(bottom=0.0)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, frameon=False)
+    return fig
+
+
+def plot_ring_spectra(spectrum, rows=None, tau=None, floor=1e-30):
+    r"""Azimuthal power of the MPS and of ``W - <W>`` over radius and wave number, one saved depth.
+
+    Two heat maps of ``log10`` power (``rho`` across, ``m`` up), the counted ``m(rho)`` of
+    ``wrinkles.csv`` over the MPS map and the FT prediction eqn:radialM (dashed) where the depth
+    is past the membrane threshold.  Why: the count says which m wins on a ring, the map says by
+    how much, and shows the mesh's imprint (rows at its rotation order) before the onset.
+
+    Parameters
+    ----------
+    spectrum : mapping
+        One depth of :func:`femshell.io.spectra.read_spectra`.
+    rows : mapping, optional
+        That depth's rows of ``wrinkles.csv`` (module docstring).
+    tau : float, optional
+        Dimensionless pressure, for the FT curve.
+    floor : float
+        Power drawn at ``log10(floor)`` where it is smaller (round-off of a unit field ~1e-32).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    delta = float(spectrum["delta"])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), layout="constrained", sharey=True)
+    for ax, key, title in ((axes[0], "mps", "MPS"), (axes[1], "w", r"$W - \langle W\rangle$")):
+        power = np.asarray(spectrum[f"{key}_power"], dtype=float)
+        rho = np.asarray(spectrum[f"{key}_rho"], dtype=float)
+        m = np.arange(power.shape[1])
+        shown = np.log10(np.maximum(np.nan_to_num(power[:, 1:], nan=floor), floor))
+        mesh = ax.pcolormesh(rho, m[1:], shown.T, shading="nearest", cmap="magma")
+        fig.colorbar(mesh, ax=ax, label=r"$\log_{10}$ power")
+        ax.set_xlabel(r"$\rho = r / \ell_p$")
+        ax.set_title(f"{title}, {_delta_label(delta)}")
+    if rows is not None:
+        r, counted, _ = _wrinkled_rows(rows)
+        if r.size:
+            axes[0].plot(r, counted, "o", ms=3, mfc="none", mec="c", label="counted m")
+    if tau is not None and delta > theory.DELTA_C_INF:
+        inner, outer = theory.wrinkled_zone(delta)
+        if inner < outer:
+            r = np.linspace(inner, outer, 200)
+            axes[0].plot(r, theory.radial_wave_number(r, tau, delta), "w--", lw=1.0,
+                         label="FT theory, eqn. radialM")
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=8, loc="upper left")
+    axes[0].set_ylabel("wave number $m$")
     return fig
 
 
@@ -623,6 +674,7 @@ def figures_for_run(run_dir, out_dir=None, dpi: int = DPI, field: str = "mps",
     ``normalized_wave_number.png``     the same
     ``wave_number_scaling.png``        the same, with wrinkled rings at two depths or more
     ``mps_rings.png``                  ``shell.pvd`` whose steps hold ``field``
+    ``ring_spectra.png``               ``spectra.npz`` (its deepest depth)
     =================================  ======================================================
 
     ``tau``, ``nu`` come from ``summary.json``'s ``parameters`` (``nu`` defaults to 0.3); the NT
@@ -689,4 +741,13 @@ def figures_for_run(run_dir, out_dir=None, dpi: int = DPI, field: str = "mps",
     fig = _ring_figure(run_dir, wrinkles, tau, field, n_rings, n_theta)
     if fig is not None:
         written.append(save_figure(fig, out_dir / "mps_rings.png", dpi))
+    from femshell.io.spectra import SPECTRA_FILE, read_spectra
+
+    spectra = read_spectra(run_dir / SPECTRA_FILE)
+    if spectra:
+        deepest = spectra[-1]
+        rows = next((r for d, r in wrinkles.items() if abs(d - float(deepest["delta"])) < 1e-9),
+                    None)
+        fig = plot_ring_spectra(deepest, rows, tau)
+        written.append(save_figure(fig, out_dir / "ring_spectra.png", dpi))
     return written

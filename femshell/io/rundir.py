@@ -250,8 +250,8 @@ def _fmt(value):
 
 #: what a run writes in its folder: ``--overwrite`` into a folder that is not a run's replaces
 #: these names and leaves every other file alone
-RUN_FILES = ("scene.toml", "steps.csv", "summary.json", "wrinkles.csv", "shell.pvd",
-             "shell_NNNNN.vtu", "states/", "figures/", "renders/")
+RUN_FILES = ("scene.toml", "steps.csv", "summary.json", "wrinkles.csv", "spectra.npz",
+             "shell.pvd", "shell_NNNNN.vtu", "states/", "figures/", "renders/")
 
 
 def _refuse_foreign_folder(path: Path, shown: int = 5) -> None:

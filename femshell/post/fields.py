@@ -16,7 +16,8 @@ from femshell.fem.stress import (fiber_stress, minimum_principal_direction,
 from femshell.post.wrinkle_count import WrinkleCount, count_wrinkles, nearest_node_sampler
 from femshell.reference.theory import ZONE_OUTER
 
-__all__ = ["point_fields", "mps_sampler", "wrinkle_radii", "wrinkles_of_state", "base_state"]
+__all__ = ["point_fields", "mps_sampler", "ring_samples", "wrinkle_radii", "wrinkles_of_state",
+           "base_state"]
 
 FIBERS = ("mid", "top", "bottom")
 
@@ -171,8 +172,8 @@ def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str 
     """Count wrinkles ring by ring on the MPS of the state ``x`` at depth ``delta``."""
     cap = float(np.max(np.linalg.norm(model.mesh.p, axis=0)))
     radii = wrinkle_radii(delta, cap, n_rings)
-    if n_theta is None:  # two samples per sector: >= 16 per wavelength of m_max
-        n_theta = int(max(1024, 2 ** np.ceil(np.log2(2 * _max_sectors(model.mesh)))))
+    if n_theta is None:
+        n_theta = ring_samples(model.mesh)
     from femshell.fem.mesh import sectors_at
 
     # at most a quarter of the sector count -- of the coarser side where a sector doubling lies
@@ -182,6 +183,12 @@ def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str 
                            for r in radii]) // 4
     return count_wrinkles(mps_sampler(model, x, fiber, sampling), radii, n_theta=n_theta,
                           max_wave_number=resolvable)
+
+
+def ring_samples(mesh) -> int:
+    """Samples per counting ring: two per sector of the mesh's finest ring (>= 16 per
+    wavelength of m_max), a power of two, at least 1024."""
+    return int(max(1024, 2 ** np.ceil(np.log2(2 * _max_sectors(mesh)))))
 
 
 def _max_sectors(mesh) -> int:
