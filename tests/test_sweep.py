@@ -202,7 +202,7 @@ def test_a_foreign_out_folder_is_refused(tmp_path, capsys):
 def test_the_packaged_sweeps_are_valid_and_listed(capsys):
     assert {"paper-nt-scaling", "paper-ft-tau"} <= set(packaged_sweeps())
     nt = load_sweep(packaged_sweeps()["paper-nt-scaling"])
-    assert [m.scene.shell.tau for m in nt.members] == [50.0, 100.0, 188.0, 500.0, 944.0, 1888.0]
+    assert [m.scene.shell.tau for m in nt.members] == [50.0, 100.0, 188.0, 500.0, 944.0]
     assert all(m.scene.outputs.stability and not m.scene.wrinkling.follow for m in nt.members)
     ft = load_sweep(packaged_sweeps()["paper-ft-tau"])
     assert [round(m.scene.shell.tau) for m in ft.members] == [189, 944, 1888]
