@@ -7,7 +7,8 @@ want to set through its ``[solver]`` and ``[wrinkling]`` sections (the generated
 
 - :class:`NewtonOptions` -- damped Newton and its stopping rules (:mod:`femshell.solve.newton`);
 - :class:`StepControl` -- the indentation step length (:mod:`femshell.solve.path`);
-- :class:`FollowOptions` -- following the shell past the threshold (:mod:`femshell.wrinkling`).
+- :class:`FollowOptions` -- following the shell past the threshold (:mod:`femshell.wrinkling`);
+- :class:`DynamicOptions` -- the dynamic-relaxation indentation (:mod:`femshell.solve.dynamic`).
 """
 
 from __future__ import annotations
@@ -285,3 +286,79 @@ class FollowOptions:
 
 #: The follower's defaults (a shared frozen instance, for keyword defaults).
 FOLLOW_DEFAULTS = FollowOptions()
+
+
+# --------------------------------------------------------------------------------------------
+# Dynamic relaxation
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DynamicOptions:
+    """The dynamic-relaxation indentation (:func:`femshell.solve.dynamic.dynamic_indent`;
+    ``docs/method.md``, "Dynamic relaxation"): backward Euler on ``M x'' + alpha M x' + R = 0``.
+
+    Times are in the unit the lumped mass sets (areal density 1: ``omega^2`` is the tangent's
+    eigenvalue per unit area); depths in ``delta``; energies in the model's energy unit.
+    """
+
+    # mass-proportional damping alpha: critical for a mode of frequency omega at alpha = 2 omega
+    alpha: float = 2.0
+    # first time step (and the step the ramp starts with)
+    dt: float = 0.25
+    # below this a failed step ends the path (PathFailure)
+    dt_min: float = 1e-4
+    # the largest step a fast convergence may grow to (= dt: the ramp keeps its time step)
+    dt_max: float = 0.25
+    # indentation rate d(delta)/dt of the ramp
+    ramp_rate: float = 0.02
+    # std of the seeded white noise added to the free W vertex values of the initial state
+    noise: float = 0.0
+    # seed of that noise
+    seed: int = 0
+    # depth the ramp starts from, reached quasi-statically (0: from the pressurized state)
+    start_depth: float = 0.0
+    # areal mass density of the lumped mass (value dofs; derivative dofs HRZ-scaled)
+    density: float = 1.0
+    # a held depth is relaxed when KE <= relax_tol x SE (then Newton polishes it)
+    relax_tol: float = 1e-8
+    # the longest a depth is held for its motion to relax (then polished as it is)
+    max_hold_time: float = 200.0
+    # KE / SE above this during the ramp is warned about: the ramp is not quasi-static
+    ke_se_warn: float = 0.1
+    # a time step's modified Newton converged at scaled dynamic residual <= step_rtol
+    step_rtol: float = 1e-9
+    # modified-Newton iterations before a time step fails (and is retried with dt x shrink)
+    max_iter: int = 30
+    # a residual ratio above this over one iteration refactorizes the iteration matrix
+    refactor_ratio: float = 0.5
+    # a step converged in at most this many iterations lets dt grow (x growth, up to dt_max)
+    fast_iterations: int = 4
+    # growth of dt after a fast step
+    growth: float = 1.5
+    # a failed step is retried with dt x shrink
+    shrink: float = 0.5
+
+    def __post_init__(self):
+        own = "DynamicOptions"
+        for name in ("dt", "dt_min", "dt_max", "ramp_rate", "density", "relax_tol",
+                     "max_hold_time", "ke_se_warn", "step_rtol"):
+            value = getattr(self, name)
+            _require(isinstance(value, (int, float)) and value > 0, own, name, value,
+                     "a positive number")
+        for name in ("alpha", "noise", "start_depth"):
+            value = getattr(self, name)
+            _require(isinstance(value, (int, float)) and value >= 0, own, name, value,
+                     "a number >= 0")
+        _require(self.dt_min <= self.dt, own, "dt_min", self.dt_min, f"<= dt = {self.dt!r}")
+        _require(self.dt <= self.dt_max, own, "dt_max", self.dt_max, f">= dt = {self.dt!r}")
+        _require(isinstance(self.seed, int) and self.seed >= 0, own, "seed", self.seed,
+                 "an integer >= 0")
+        _require(isinstance(self.max_iter, int) and self.max_iter >= 1, own, "max_iter",
+                 self.max_iter, "an integer >= 1")
+        _require(isinstance(self.fast_iterations, int) and self.fast_iterations >= 0, own,
+                 "fast_iterations", self.fast_iterations, "an integer >= 0")
+        _require(0 < self.refactor_ratio < 1, own, "refactor_ratio", self.refactor_ratio,
+                 "in (0, 1)")
+        _require(self.growth >= 1, own, "growth", self.growth, ">= 1")
+        _require(0 < self.shrink < 1, own, "shrink", self.shrink, "in (0, 1)")

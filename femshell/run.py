@@ -150,7 +150,9 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
         mesh, model, constraints, info = build_model(scene)
         run.write_summary(mesh=info)
         x_p = _pressurized(scene, run, model, constraints, timings)
-        if scene.indenter.kind != "none":
+        if scene.indenter.kind != "none" and scene.solver.path == "dynamic":
+            _dynamic_indentation(scene, run, model, constraints, x_p, timings)
+        elif scene.indenter.kind != "none":
             _indentation(scene, run, model, constraints, x_p, timings)
     except ThresholdReached as err:
         run.write_summary(status="stopped at the onset", stopped=str(err),
@@ -254,6 +256,43 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
     except OnsetCrossed as crossed:
         outputs.finish()                       # the figures of the steps before the onset
         _stop_at_onset(scene, run, model, constraints, x_p, crossed)
+    finally:
+        timings["indent_s"] = timings.get("indent_s", 0.0) + time.perf_counter() - t0
+        run.write_summary(timings=timings)
+    outputs.finish()
+
+
+def _dynamic_indentation(scene, run, model, constraints, x_p, timings) -> None:
+    """The ``[solver] path = "dynamic"`` indentation (:func:`femshell.solve.dynamic.
+    dynamic_indent`): one ``steps.csv`` row per time step (no state file) and per polished
+    saved depth (its state), the path's numbers in ``summary.json`` under ``dynamic``."""
+    from femshell.io.rundir import RunDirError
+    from femshell.solve.dynamic import dynamic_indent
+
+    if any(r.get("stage") in ("indent", "dynamic") for r in run.rows):
+        raise RunDirError(f"{str(run.path)!r}: a dynamic-relaxation run does not resume (its "
+                          "velocities are not saved); rerun it with --overwrite")
+    t0 = time.perf_counter()
+    outputs = StepOutputs(scene, run, model, constraints)
+    counted = _factorizations_since()
+
+    def on_step(record, x):
+        record = dict(record, load=1.0, factorizations=counted())
+        run.add_step(record, state=x if record["stage"] == "indent" else None)
+        if record.get("saved"):
+            outputs.saved_step(record, x)
+
+    try:
+        result = dynamic_indent(model, constraints, x_p, scene.indenter.depths,
+                                kind=scene.indenter.kind,
+                                punch_radius=scene.indenter.radius or None,
+                                options=scene.dynamic, on_step=on_step,
+                                **_newton_options(scene))
+        run.write_summary(dynamic=result.summary())
+        if result.ke_se_warnings:
+            log.warning("dynamic: KE/SE exceeded %g on %d ramp step(s) (max %.3g): the states "
+                        "are polished equilibria, but the path is not quasi-static",
+                        scene.dynamic.ke_se_warn, result.ke_se_warnings, result.max_ke_se)
     finally:
         timings["indent_s"] = timings.get("indent_s", 0.0) + time.perf_counter() - t0
         run.write_summary(timings=timings)

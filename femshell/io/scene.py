@@ -28,6 +28,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from femshell.options import DynamicOptions, OptionsError
 from femshell.reference.theory import TABLE_EDGE, ZONE_OUTER
 
 __all__ = [
@@ -148,6 +149,7 @@ class SolverSpec:
     step_growth: float = 1.5
     step_shrink: float = 0.7
     first_attempt_max_iter: int = 40
+    path: str = "quasi-static"
 
 
 @dataclass(frozen=True)
@@ -191,6 +193,8 @@ class Scene:
     outputs: Outputs = field(default_factory=Outputs)
     wrinkling: Wrinkling = field(default_factory=Wrinkling)
     source: str | None = None
+    # [dynamic]: the dynamic path's options (the SCHEMA's keys; the other fields at defaults)
+    dynamic: DynamicOptions = field(default_factory=DynamicOptions)
 
     @property
     def max_depth(self) -> float:
@@ -202,6 +206,7 @@ class Scene:
 # --------------------------------------------------------------------------------------------
 
 _REQ = object()  # marks a key without a default
+_DYNAMIC = DynamicOptions()  # the [dynamic] keys' defaults
 
 
 @dataclass(frozen=True)
@@ -305,6 +310,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                       "Newton iterations of a step's first attempt before it is "
                                       "retried from the same state with max_iter (a step not "
                                       "converged by 40 rarely is by 100)", lo=1, hi=1000),
+        "path": Key("str", "-", "quasi-static", "quasi-static | dynamic", "how the depth is "
+                    "followed: adaptive Newton continuation, or dynamic relaxation as ABAQUS "
+                    "ran it (implicit, damped, the depth ramped in time; [dynamic]), each saved "
+                    "depth held, relaxed and polished by Newton, its inertia counted",
+                    choices=("quasi-static", "dynamic")),
     },
     "outputs": {
         "stability": Key("bool", "-", False, "true | false", "stability check at every step"),
@@ -352,6 +362,35 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pair_tol": Key("float", "-", 1e-7, "[1e-12, 0.1]", "relative onset bracket down to "
                         "which the bisection goes on while more than one cos / sin pair is "
                         "unstable (the first m to cross is the critical one)", lo=1e-12, hi=0.1),
+    },
+    "dynamic": {
+        "alpha": Key("float", "1/time", _DYNAMIC.alpha, "[0, 1e6]", "mass-proportional "
+                     "damping of the dynamic path (critical for a mode of frequency omega at "
+                     "2 omega)", lo=0, hi=1e6),
+        "dt": Key("float", "time", _DYNAMIC.dt, "[dt_min, dt_max]", "first time step", lo=0,
+                  hi=1e6, lo_open=True),
+        "dt_min": Key("float", "time", _DYNAMIC.dt_min, "(0, dt]", "smallest time step "
+                      "before the run stops with a message", lo=0, hi=1e6, lo_open=True),
+        "dt_max": Key("float", "time", _DYNAMIC.dt_max, "[dt, 1e6]", "largest time step a "
+                      "fast step may grow to", lo=0, hi=1e6, lo_open=True),
+        "ramp_rate": Key("float", "delta/time", _DYNAMIC.ramp_rate, "(0, 100]", "indentation "
+                         "rate of the ramp", lo=0, hi=100, lo_open=True),
+        "noise": Key("float", "-", _DYNAMIC.noise, "[0, 1]", "std of the seeded white noise "
+                     "on the free W vertex values of the initial state", lo=0, hi=1),
+        "seed": Key("int", "-", _DYNAMIC.seed, "[0, 2^31)", "seed of that noise", lo=0,
+                    hi=2**31 - 1),
+        "start_depth": Key("float", "-", _DYNAMIC.start_depth, "[0, first depth)", "depth the "
+                           "ramp starts from, reached quasi-statically (0: from the "
+                           "pressurized state)", lo=0, hi=200),
+        "relax_tol": Key("float", "-", _DYNAMIC.relax_tol, "(0, 1]", "a held depth is "
+                         "relaxed at KE <= relax_tol x SE, then polished by Newton", lo=0,
+                         hi=1, lo_open=True),
+        "max_hold_time": Key("float", "time", _DYNAMIC.max_hold_time, "(0, 1e6]", "the "
+                             "longest a saved depth is held for its motion to relax", lo=0,
+                             hi=1e6, lo_open=True),
+        "ke_se_warn": Key("float", "-", _DYNAMIC.ke_se_warn, "(0, 1e6]", "KE/SE of the ramp "
+                          "above which the run warns: not quasi-static (the paper's "
+                          "criterion, 0.1)", lo=0, hi=1e6, lo_open=True),
     },
 }
 
@@ -512,8 +551,32 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
     outputs = Outputs(**_with_defaults("outputs", _section(raw, "outputs")))
     wrinkling = Wrinkling(**_with_defaults("wrinkling", _section(raw, "wrinkling")))
     _check_wrinkle_outputs(shell, indenter, mesh, outputs, wrinkling)
+    dynamic = _parse_dynamic(raw, solver, indenter, wrinkling)
     return Scene(name=top["name"], shell=shell, indenter=indenter, mesh=mesh, solver=solver,
-                 outputs=outputs, wrinkling=wrinkling, source=source)
+                 outputs=outputs, wrinkling=wrinkling, source=source, dynamic=dynamic)
+
+
+def _parse_dynamic(raw: dict, solver: SolverSpec, indenter: Indenter,
+                   wrinkling: Wrinkling) -> DynamicOptions:
+    """The ``[dynamic]`` section as :class:`femshell.options.DynamicOptions` (consistent); the
+    dynamic path needs an indenter, no follower, and a ramp that starts above no saved depth."""
+    try:
+        dynamic = DynamicOptions(**_section(raw, "dynamic"))
+    except OptionsError as err:
+        raise SceneError(f"[dynamic]: {err}") from None
+    if solver.path != "dynamic":
+        return dynamic
+    if indenter.kind == "none":
+        raise SceneError("[solver] path = \"dynamic\" needs an indenter: set [indenter] kind "
+                         "and depths")
+    if wrinkling.follow:
+        raise SceneError("[solver] path = \"dynamic\" does not take [wrinkling] follow = true: "
+                         "the dynamics leaves unstable states by itself (every saved depth is "
+                         "polished and its inertia counted); set follow = false")
+    if dynamic.start_depth >= indenter.depths[0]:
+        raise SceneError(f"[dynamic] start_depth = {dynamic.start_depth} must be below the first "
+                         f"saved depth {indenter.depths[0]} (the ramp starts there)")
+    return dynamic
 
 
 def _parse_indenter(raw: dict, shell: Shell) -> Indenter:
@@ -659,7 +722,8 @@ def scene_to_dict(scene: Scene) -> dict:
            "mesh": dataclasses.asdict(scene.mesh),
            "solver": dataclasses.asdict(scene.solver),
            "outputs": dataclasses.asdict(scene.outputs),
-           "wrinkling": dataclasses.asdict(scene.wrinkling)}
+           "wrinkling": dataclasses.asdict(scene.wrinkling),
+           "dynamic": {k: getattr(scene.dynamic, k) for k in SCHEMA["dynamic"]}}
     out["indenter"]["depths"] = list(scene.indenter.depths)
     return out
 
