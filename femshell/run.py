@@ -287,7 +287,7 @@ def _dynamic_indentation(scene, run, model, constraints, x_p, timings) -> None:
                                 kind=scene.indenter.kind,
                                 punch_radius=scene.indenter.radius or None,
                                 options=scene.dynamic, on_step=on_step,
-                                **_newton_options(scene))
+                                control=step_control(scene), **_newton_options(scene))
         run.write_summary(dynamic=result.summary())
         if result.ke_se_warnings:
             log.warning("dynamic: KE/SE exceeded %g on %d ramp step(s) (max %.3g): the states "

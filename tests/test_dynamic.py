@@ -170,3 +170,19 @@ def test_bad_dynamic_scene_keys_name_the_key(change, named):
     with pytest.raises(SceneError) as err:
         parse_scene(dict(SCENE, **change))
     assert named in str(err.value)
+
+
+def test_critical_damping_is_twice_the_slowest_frequency(tiny):
+    # alpha_c = 2 omega_1 with omega_1^2 the lowest eigenvalue of K phi = omega^2 M phi: checked
+    # against scipy's own shift-invert (SuperLU) on the same reduced pencil (1e-6, Lanczos' tol)
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from femshell.solve.dynamic import critical_damping
+
+    model, constraints, x_p = tiny
+    K = model.reduce_tangent(model.tangent(x_p), constraints)
+    mass = np.asarray(constraints.Z.multiply(constraints.Z).T @ lumped_mass(model)).ravel()
+    lowest = spla.eigsh(K.tocsc(), k=1, M=sp.diags(mass).tocsc(), sigma=0.0, which="LM",
+                        return_eigenvectors=False)[0]
+    assert critical_damping(K, mass) == pytest.approx(2 * np.sqrt(lowest), rel=1e-6)

@@ -37,8 +37,8 @@ from femshell.solve.linalg import factorize
 from femshell.solve.newton import newton
 from femshell.solve.path import PathFailure, indent, indenter_dofs
 
-__all__ = ["DynamicResult", "TimeStepper", "dynamic_indent", "kinetic_energy", "lumped_mass",
-           "strain_energy"]
+__all__ = ["DynamicResult", "TimeStepper", "critical_damping", "dynamic_indent",
+           "kinetic_energy", "lumped_mass", "strain_energy"]
 
 log = logging.getLogger(__name__)
 
@@ -106,6 +106,29 @@ def strain_energy(model, x):
     work): the paper's SE, against which the kinetic energy is measured."""
     bending, stretching, _ = model.energy_parts(x)
     return float(bending + stretching)
+
+
+def critical_damping(K, mass):
+    r"""``α_c = 2 ω_1``: the damping that is critical for the slowest mode of ``K φ = ω² M φ``.
+
+    ``K`` the reduced tangent (sparse, symmetric) of a stable equilibrium, ``mass`` its reduced
+    lumped mass (shape (m,)).  Shift-invert Lanczos just below zero; ``nan`` where the state is
+    unstable (``ω_1² < 0``: no oscillation to damp).  Why: ``α`` near ``α_c`` relaxes the
+    slowest mode fastest; far above it the mode creeps at ``ω_1² / α``, far below it rings.
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    sigma = -1e-8 * float(np.abs(K.diagonal()).max() / mass.max())
+    shifted = K.copy()
+    shifted.setdiag(K.diagonal() - sigma * mass)
+    factor = factorize(shifted)
+    n = K.shape[0]
+    op = spla.LinearOperator((n, n), matvec=factor.solve, dtype=float)
+    start = np.random.default_rng(0).standard_normal(n)
+    lam = spla.eigsh(K, k=1, M=sp.diags(mass).tocsr(), sigma=sigma, which="LM", OPinv=op,
+                     v0=start, tol=1e-6, return_eigenvectors=False)[0]
+    return 2.0 * float(np.sqrt(lam)) if lam > 0 else float("nan")
 
 
 # --------------------------------------------------------------------------------------------
@@ -235,6 +258,8 @@ class DynamicResult:
         The polished equilibria at the saved depths (their records as ``on_step`` got them).
     steps, factorizations : int
         Time steps taken and iteration matrices factorized (polish and inertia not counted).
+    alpha_critical : float
+        :func:`critical_damping` at the start of the ramp (``α / α_c``: how far from critical).
     max_ke_se : float
         The largest ``KE / SE`` of the ramp.
     ke_se_warnings : int
@@ -246,6 +271,7 @@ class DynamicResult:
     saved: list = field(default_factory=list)
     steps: int = 0
     factorizations: int = 0
+    alpha_critical: float = float("nan")
     max_ke_se: float = 0.0
     ke_se_warnings: int = 0
     time: float = 0.0
@@ -253,7 +279,8 @@ class DynamicResult:
     def summary(self) -> dict:
         """The numbers (not the states), for ``summary.json``."""
         return dict(steps=self.steps, factorizations=self.factorizations,
-                    max_ke_se=self.max_ke_se, ke_se_warnings=self.ke_se_warnings, time=self.time)
+                    alpha_critical=self.alpha_critical, max_ke_se=self.max_ke_se,
+                    ke_se_warnings=self.ke_se_warnings, time=self.time)
 
 
 def _seeded_noise(model, cons, options):
@@ -395,7 +422,7 @@ def _polished(stepper, motion, hold, newton_options):
 
 
 def dynamic_indent(model, constraints, pressurized_state, depths, kind="point",
-                   punch_radius=None, options=None, start=None, on_step=None,
+                   punch_radius=None, options=None, start=None, on_step=None, control=None,
                    **newton_options):
     r"""Indent the pressurized cap by dynamic relaxation, saving polished equilibria at
     ``depths``.
@@ -422,6 +449,8 @@ def dynamic_indent(model, constraints, pressurized_state, depths, kind="point",
         newton_iterations, residual, out_of_balance, wall_s``) and every polished depth
         (``stage = "indent"``, ``saved = True``, with ``negative_eigenvalues,
         lowest_eigenvalue, hold_time, polish_change``).
+    control : femshell.options.StepControl, optional
+        The lead-in's step control (:func:`femshell.solve.path.indent`).
     **newton_options
         Fields of :class:`femshell.options.NewtonOptions` for the lead-in and the polish.
 
@@ -439,7 +468,9 @@ def dynamic_indent(model, constraints, pressurized_state, depths, kind="point",
     o = DynamicOptions() if options is None else options
     x_p = np.asarray(pressurized_state, dtype=float)
     delta0, x0 = start if start is not None else _lead_in(
-        model, constraints, x_p, o.start_depth, kind, punch_radius, on_step, newton_options)
+        model, constraints, x_p, o.start_depth, dict(kind=kind, punch_radius=punch_radius,
+                                                     control=control, **newton_options),
+        on_step)
     targets = [float(d) for d in depths if d > delta0 + 1e-12]
     if any(b <= a for a, b in zip(targets, targets[1:])):
         raise ValueError(f"depths={list(depths)} must be strictly increasing")
@@ -450,7 +481,11 @@ def dynamic_indent(model, constraints, pressurized_state, depths, kind="point",
     cons = stepper.constraints(delta0)
     y0 = cons.restrict(x0) + _seeded_noise(model, cons, o)
     motion = _Motion(0.0, float(delta0), y0, np.zeros_like(y0), o.dt)
-    result = DynamicResult()
+    K0 = model.reduce_tangent(model.tangent(x0), cons)
+    result = DynamicResult(alpha_critical=critical_damping(K0, stepper.mass))
+    log.info("dynamic: from delta = %.6g, alpha = %g (critical for the slowest mode: %.4g), "
+             "dt = %g, ramp %g per unit time, noise %g", delta0, o.alpha,
+             result.alpha_critical, o.dt, o.ramp_rate, o.noise)
     for target in targets:
         _ramp(stepper, motion, target, result, on_step)
         hold = _hold(stepper, motion, result, on_step)
@@ -462,12 +497,12 @@ def dynamic_indent(model, constraints, pressurized_state, depths, kind="point",
     return result
 
 
-def _lead_in(model, constraints, x_p, depth, kind, punch_radius, on_step, newton_options):
+def _lead_in(model, constraints, x_p, depth, path_options, on_step):
     """``(depth, x)``: the quasi-static equilibrium the ramp starts from (its steps reported
-    as unsaved ``indent`` records); the pressurized state at depth 0."""
+    as unsaved ``indent`` records; ``path_options``: :func:`femshell.solve.path.indent`'s
+    keywords); the pressurized state at depth 0."""
     if depth <= 0:
         return 0.0, x_p
     report = None if on_step is None else (lambda r, x: on_step(dict(r, saved=False), x))
-    saved = indent(model, constraints, x_p, [depth], kind=kind, punch_radius=punch_radius,
-                   on_step=report, **newton_options)
+    saved = indent(model, constraints, x_p, [depth], on_step=report, **path_options)
     return depth, saved[-1][1]
