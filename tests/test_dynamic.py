@@ -13,8 +13,8 @@ import pytest
 from femshell.fem.model import EquilibriumProblem, ShellModel
 from femshell.io.scene import SceneError, parse_scene
 from femshell.options import DynamicOptions, OptionsError
-from femshell.solve.dynamic import (TimeStepper, dynamic_indent, kinetic_energy, lumped_mass,
-                                    strain_energy)
+from femshell.solve.dynamic import (STEP_COLUMNS, TimeStepper, dynamic_indent, kinetic_energy,
+                                    lumped_mass, strain_energy)
 from femshell.solve.newton import newton
 from femshell.solve.path import indent, indenter_dofs
 
@@ -96,6 +96,7 @@ def test_ramped_path_saves_polished_equilibria(tiny):
     assert [r["delta"] for r, _ in result.saved] == [0.3, 0.5]
     for (record, x), (q_record, q_x) in zip(result.saved, quasi):
         assert record["residual"] <= rtol and record["negative_eigenvalues"] == 0
+        assert record["relaxed_negative_eigenvalues"] == 0
         assert record["force"] == pytest.approx(q_record["force"], rel=1e-6)
         assert np.abs(x - q_x).max() < 1e-6
     ramp = [r for r in rows if r["stage"] == "dynamic" and r["phase"] == "ramp"]
@@ -130,11 +131,13 @@ def test_dynamic_scene_writes_energies_and_matches_quasi_static(tmp_path, monkey
     monkeypatch.setenv("FEMSHELL_MESH_CACHE", str(tmp_path / "mesh-cache"))
     run_scene(parse_scene(SCENE), tmp_path / "qs")
     scene = parse_scene(dict(SCENE, solver=dict(tol=1e-10, path="dynamic"),
-                             dynamic=dict(ramp_rate=0.05, noise=1e-6, start_depth=0.2)))
+                             dynamic=dict(ramp_rate=0.05, noise=1e-6, start_depth=0.2,
+                                          relax_tol=1e-6)))
     summary = run_scene(scene, tmp_path / "dyn")
     rows, saved = _saved_rows(tmp_path / "dyn")
     qs_rows, qs_saved = _saved_rows(tmp_path / "qs")
-    assert "kinetic_energy" not in qs_rows[0]                  # the default path: unchanged
+    assert not set(STEP_COLUMNS) & set(qs_rows[0])             # the default path: unchanged
+    assert set(STEP_COLUMNS) <= set(rows[0])
     dynamic = [r for r in rows if r["stage"] == "dynamic"]
     assert dynamic and all(float(r["kinetic_energy"]) >= 0 and float(r["strain_energy"]) > 0
                            for r in dynamic)

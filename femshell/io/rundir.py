@@ -7,7 +7,9 @@ complete: never a half-written CSV row; each file gets the mode ``open(..., "w")
 Layout (``docs/method.md``, "the run contract")::
 
     scene.toml      the resolved scene, every default filled in
-    steps.csv       one row per converged step
+    steps.csv       one row per converged step (a dynamic-relaxation run: also one per time
+                    step, stage "dynamic", without a state; its extra columns are
+                    femshell.solve.dynamic.STEP_COLUMNS)
     summary.json    parameters, mesh, timings, outputs written, status
     states/         one .npz per converged step (the full dof vector), for --resume;
                     pending.npz: the work since the last converged step

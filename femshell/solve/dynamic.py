@@ -37,10 +37,15 @@ from femshell.solve.linalg import factorize
 from femshell.solve.newton import newton
 from femshell.solve.path import PathFailure, indent, indenter_dofs
 
-__all__ = ["DynamicResult", "TimeStepper", "critical_damping", "dynamic_indent",
+__all__ = ["STEP_COLUMNS", "DynamicResult", "TimeStepper", "critical_damping", "dynamic_indent",
            "kinetic_energy", "lumped_mass", "strain_energy"]
 
 log = logging.getLogger(__name__)
+
+#: the ``steps.csv`` columns only this path's records carry (a quasi-static run has none of
+#: them): the time steps' and the polished depths' (:func:`dynamic_indent`'s ``on_step``)
+STEP_COLUMNS = ("phase", "time", "dt", "kinetic_energy", "strain_energy", "out_of_balance",
+                "ke_se_warning", "hold_time", "polish_change", "relaxed_negative_eigenvalues")
 
 
 # --------------------------------------------------------------------------------------------
@@ -401,6 +406,8 @@ def _polished(stepper, motion, hold, newton_options):
     t0 = time.perf_counter()
     model, cons = stepper.model, stepper.constraints(motion.delta)
     stepper.release()                  # the polish and the inertia factorize this size too
+    relaxed = negative_eigenvalue_count(
+        model.reduce_tangent(model.tangent(cons.expand(motion.y)), cons))
     solved = newton(EquilibriumProblem(model, cons), motion.y, **newton_options)
     x = cons.expand(solved.state)
     K = model.reduce_tangent(model.tangent(x), cons)
@@ -413,11 +420,12 @@ def _polished(stepper, motion, hold, newton_options):
                   stop_reason=solved.stop_reason, hold_time=hold[0],
                   polish_change=float(np.abs(solved.state - motion.y).max()),
                   negative_eigenvalues="" if negative is None else negative,
+                  relaxed_negative_eigenvalues="" if relaxed is None else relaxed,
                   lowest_eigenvalue=lowest, wall_s=time.perf_counter() - t0, saved=True)
     log.info("dynamic: delta %.6g polished (newton %d, residual %.1e, moved %.2e): force "
-             "%.8g, energy %.10g, %s negative eigenvalue(s)", motion.delta,
-             solved.iterations, solved.residual, record["polish_change"], record["force"],
-             solved.energy, record["negative_eigenvalues"])
+             "%.8g, energy %.10g, %s negative eigenvalue(s) (the relaxed state's: %s)",
+             motion.delta, solved.iterations, solved.residual, record["polish_change"],
+             record["force"], solved.energy, record["negative_eigenvalues"], relaxed)
     return record, x
 
 
@@ -448,7 +456,9 @@ def dynamic_indent(model, constraints, pressurized_state, depths, kind="point",
         or "hold", ``delta, time, dt, force, energy, kinetic_energy, strain_energy,
         newton_iterations, residual, out_of_balance, wall_s``) and every polished depth
         (``stage = "indent"``, ``saved = True``, with ``negative_eigenvalues,
-        lowest_eigenvalue, hold_time, polish_change``).
+        lowest_eigenvalue, hold_time, polish_change`` and ``relaxed_negative_eigenvalues``: the
+        inertia of the relaxed state the polish started from -- positive where the motion
+        still sat on a saddle).
     control : femshell.options.StepControl, optional
         The lead-in's step control (:func:`femshell.solve.path.indent`).
     **newton_options
