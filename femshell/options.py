@@ -326,6 +326,9 @@ class DynamicOptions:
     max_hold_time: float = 200.0
     # KE / SE above this during the ramp is warned about: the ramp is not quasi-static
     ke_se_warn: float = 0.1
+    # every this-many-th time step is reported (a steps.csv row), and each ramp's and hold's
+    # last: a long path's rows cost a rewrite of steps.csv each
+    record_every: int = 1
     # a time step's modified Newton converged at scaled dynamic residual <= step_rtol
     step_rtol: float = 1e-9
     # modified-Newton iterations before a time step fails (and is retried with dt x shrink)
@@ -354,8 +357,9 @@ class DynamicOptions:
         _require(self.dt <= self.dt_max, own, "dt_max", self.dt_max, f">= dt = {self.dt!r}")
         _require(isinstance(self.seed, int) and self.seed >= 0, own, "seed", self.seed,
                  "an integer >= 0")
-        _require(isinstance(self.max_iter, int) and self.max_iter >= 1, own, "max_iter",
-                 self.max_iter, "an integer >= 1")
+        for name in ("max_iter", "record_every"):
+            value = getattr(self, name)
+            _require(isinstance(value, int) and value >= 1, own, name, value, "an integer >= 1")
         _require(isinstance(self.fast_iterations, int) and self.fast_iterations >= 0, own,
                  "fast_iterations", self.fast_iterations, "an integer >= 0")
         _require(0 < self.refactor_ratio < 1, own, "refactor_ratio", self.refactor_ratio,

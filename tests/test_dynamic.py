@@ -101,6 +101,7 @@ def test_ramped_path_saves_polished_equilibria(tiny):
         assert np.abs(x - q_x).max() < 1e-6
     ramp = [r for r in rows if r["stage"] == "dynamic" and r["phase"] == "ramp"]
     assert len(ramp) == pytest.approx(0.5 / 0.05 / 0.25, abs=1)     # dt = 0.25 throughout
+    assert sum(r["newton_iterations"] for r in rows if r["stage"] == "dynamic") > len(ramp)
     assert 0 < result.max_ke_se < 0.1 and result.ke_se_warnings == 0
     assert result.factorizations < result.steps / 5                # reused across steps
 
@@ -132,7 +133,7 @@ def test_dynamic_scene_writes_energies_and_matches_quasi_static(tmp_path, monkey
     run_scene(parse_scene(SCENE), tmp_path / "qs")
     scene = parse_scene(dict(SCENE, solver=dict(tol=1e-10, path="dynamic"),
                              dynamic=dict(ramp_rate=0.05, noise=1e-6, start_depth=0.2,
-                                          relax_tol=1e-6)))
+                                          relax_tol=1e-6, record_every=4)))
     summary = run_scene(scene, tmp_path / "dyn")
     rows, saved = _saved_rows(tmp_path / "dyn")
     qs_rows, qs_saved = _saved_rows(tmp_path / "qs")
@@ -149,13 +150,16 @@ def test_dynamic_scene_writes_energies_and_matches_quasi_static(tmp_path, monkey
         assert float(r["strain_energy"]) > 0 and r["kinetic_energy"] != ""
     assert summary["status"] == "complete" and summary["dynamic"]["max_ke_se"] < 0.1
     on_disk = json.loads((tmp_path / "dyn" / "summary.json").read_text())
-    assert on_disk["dynamic"]["steps"] == len(dynamic)
+    # a row every 4 time steps, and the last of each ramp and hold
+    assert on_disk["dynamic"]["steps"] / 4 <= len(dynamic) <= on_disk["dynamic"]["steps"] / 4 + 4
+    assert dynamic[-1]["phase"] == "hold" and float(dynamic[-1]["delta"]) == 0.5
 
 
 @pytest.mark.parametrize("field, value, named", [
     ("dt", -1.0, "DynamicOptions.dt"), ("dt_max", 0.1, "DynamicOptions.dt_max"),
     ("alpha", -2.0, "DynamicOptions.alpha"), ("shrink", 1.0, "DynamicOptions.shrink"),
     ("seed", -1, "DynamicOptions.seed"), ("refactor_ratio", 0.0, "DynamicOptions.refactor_ratio"),
+    ("record_every", 0, "DynamicOptions.record_every"),
 ])
 def test_bad_dynamic_options_name_the_field(field, value, named):
     with pytest.raises(OptionsError, match=named):

@@ -391,6 +391,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "ke_se_warn": Key("float", "-", _DYNAMIC.ke_se_warn, "(0, 1e6]", "KE/SE of the ramp "
                           "above which the run warns: not quasi-static (the paper's "
                           "criterion, 0.1)", lo=0, hi=1e6, lo_open=True),
+        "record_every": Key("int", "-", _DYNAMIC.record_every, "[1, 1e6]", "a steps.csv row "
+                            "every this many time steps (and each ramp's and hold's last)",
+                            lo=1, hi=10**6),
     },
 }
 

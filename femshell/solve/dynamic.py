@@ -280,6 +280,7 @@ class DynamicResult:
     max_ke_se: float = 0.0
     ke_se_warnings: int = 0
     time: float = 0.0
+    unreported: tuple = (0.0, 0)      # (wall_s, iterations) of the steps since the last row
 
     def summary(self) -> dict:
         """The numbers (not the states), for ``summary.json``."""
@@ -366,7 +367,7 @@ def _ramp(stepper, motion, target, result, on_step):
                             motion.delta)
         over = ratio > o.ke_se_warn
         record["ke_se_warning"] = over
-        _report(record, on_step, stepper, motion)
+        _report(record, on_step, stepper, motion, result, last=motion.delta >= target)
     motion.dt = planned                               # (not the landing step's)
 
 
@@ -382,7 +383,8 @@ def _hold(stepper, motion, result, on_step):
         dt, iterations, residual = _timed_step(stepper, motion, lambda h: motion.delta, result)
         record = _step_record(stepper, motion, "hold", dt, iterations, residual, t0)
         ke, se = record["kinetic_energy"], record["strain_energy"]
-        _report(record, on_step, stepper, motion)
+        last = ke <= o.relax_tol * se or motion.t - t_start >= o.max_hold_time
+        _report(record, on_step, stepper, motion, result, last)
     if ke > o.relax_tol * se:
         log.warning("dynamic: the motion at delta = %.6g did not relax in max_hold_time = %g "
                     "(KE/SE = %.2e > relax_tol = %g): polished as it is", motion.delta,
@@ -390,12 +392,21 @@ def _hold(stepper, motion, result, on_step):
     return motion.t - t_start, ke
 
 
-def _report(record, on_step, stepper, motion):
+def _report(record, on_step, stepper, motion, result, last):
+    """Pass every ``record_every``-th time step's record to ``on_step`` (and the ``last`` of a
+    ramp or hold), its ``wall_s`` and ``newton_iterations`` summed since the one before."""
     log.debug("dynamic: t %.4g  delta %.6g  dt %.3g  KE %.3e  SE %.6g  newton %d",
               motion.t, motion.delta, record["dt"], record["kinetic_energy"],
               record["strain_energy"], record["newton_iterations"])
+    wall, iterations = result.unreported
+    wall, iterations = wall + record["wall_s"], iterations + record["newton_iterations"]
+    if not (last or result.steps % stepper.options.record_every == 0):
+        result.unreported = (wall, iterations)
+        return
+    result.unreported = (0.0, 0)
     if on_step is not None:
-        on_step(record, stepper.constraints(motion.delta).expand(motion.y))
+        on_step(dict(record, wall_s=wall, newton_iterations=iterations),
+                stepper.constraints(motion.delta).expand(motion.y))
 
 
 def _polished(stepper, motion, hold, newton_options):
