@@ -200,6 +200,10 @@ class FollowOptions:
     # asymmetry above which a state has left the axisymmetric branch (axisymmetry_defect);
     # round-off on the branch is ~1e-15, a wrinkled state ~1e-2: the tolerance sits between
     asymmetry_tol: float = 1e-8
+    # growth of a locked harmonic (m = 0 mod the mesh's rotation order) over the discrete
+    # axisymmetric branch's own imprint at the same depth above which a state has left the
+    # branch (locked_harmonic_excess): the imprint is smooth in depth, a locked wrinkle is not
+    imprint_factor: float = 8.0
     # |lambda_1| (Jacobi metric) below which a wrinkled state's single negative eigenvalue is the
     # pattern's neutral rotation, not a saddle: real instabilities near onset are ~1e-7
     neutral_eigenvalue: float = 1e-10
@@ -270,6 +274,8 @@ class FollowOptions:
             value = getattr(self, name)
             _require(isinstance(value, int) and value >= 0, own, name, value,
                      "an integer >= 0")
+        _require(isinstance(self.imprint_factor, (int, float)) and self.imprint_factor >= 1,
+                 own, "imprint_factor", self.imprint_factor, ">= 1")
         _require(self.eigenpairs >= 2, own, "eigenpairs", self.eigenpairs,
                  ">= 2 (a cos / sin pair)")
         _require(self.divergence_factor > 1, own, "divergence_factor", self.divergence_factor,

@@ -25,8 +25,9 @@ Rule for "unstable": a negative eigenvalue *or* a state that left the axisymmetr
 first-ring sector (:func:`mesh_rotation`), so plain Newton from an axisymmetric predictor stays on
 the branch to round-off, but damped Newton's Levenberg--Marquardt shift amplifies the unstable
 components and a step past ``δ_c`` may slide off the saddle by itself onto a stable wrinkled
-state.  Blind spot: wrinkles with ``m = 0 mod`` the mesh's rotation order are invisible to the
-asymmetry measure.
+state.  Wrinkles with ``m = 0 mod`` the mesh's rotation order are invisible to the rotation
+average; a bisection point and a switch measure them against the axisymmetric branch at the same
+depth (:func:`femshell.wrinkling.diagnostics.locked_harmonic_excess`).
 
 Per-step records: :class:`OnsetMonitor` (and the follower) add the :data:`STABILITY_COLUMNS` to
 each step record of :func:`~femshell.solve.path.indent`, for ``steps.csv``:

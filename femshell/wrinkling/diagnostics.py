@@ -96,13 +96,19 @@ def mesh_rotation(mesh, max_order=64):
     return 1, np.arange(p.shape[1])
 
 
-def axisymmetry_defect(model, x, rotation=None):
+def axisymmetry_defect(model, x, rotation=None, reference=None, imprint_factor=8.0,
+                       imprint_floor=1e-6):
     r"""How far the deflection of ``x`` is from the mesh-symmetric (discrete axisymmetric) states.
 
-    ``max |W - W̄| / max |W|`` where ``W̄`` is the average of the vertex values of ``W`` over the
-    rotations of :func:`mesh_rotation` (order ``n``).  Round-off (~1e-13) on the axisymmetric
-    branch, O(wrinkle amplitude / max |W|) on a wrinkled state -- except for wrinkles with
-    ``m = 0 mod n`` (``m = 16, 24`` at ``n = 8``), which the average keeps.
+    Two parts, the larger returned (both relative to ``max |W|``):
+
+    - ``max |W - W̄|``, ``W̄`` the average of the vertex values of ``W`` over the rotations of
+      :func:`mesh_rotation` (order ``n``): round-off (~1e-13) on the axisymmetric branch,
+      O(wrinkle amplitude) on a wrinkled state -- except for wrinkles with ``m = 0 mod n``
+      (``m = 16, 24`` at ``n = 8``), which the average keeps;
+    - with a ``reference`` (an axisymmetric equilibrium of the same mesh, e.g. the last stable
+      step), the :func:`locked_harmonic_excess` over it: those locked wave numbers, measured
+      against the mesh's own imprint on the branch.
 
     Parameters
     ----------
@@ -110,17 +116,17 @@ def axisymmetry_defect(model, x, rotation=None):
     x : ndarray, shape (n_dofs,)
     rotation : tuple ``(n, perm)``, optional
         :func:`mesh_rotation` of the model's mesh (computed and cached on the model if omitted).
+    reference : ndarray, shape (n_dofs,), optional
+        A discrete axisymmetric state; without it, the rotation average alone (blind to
+        ``m = 0 mod n``).
+    imprint_factor, imprint_floor : float
+        See :func:`locked_harmonic_excess`.
 
     Returns
     -------
     float
     """
-    if rotation is None:
-        rotation = getattr(model, "_wrinkling_rotation", None)
-        if rotation is None:
-            rotation = mesh_rotation(model.mesh)
-            model._wrinkling_rotation = rotation
-    n, perm = rotation
+    n, perm = _rotation(model, rotation)
     w = model.nodal_deflection(x)
     mean, idx = np.zeros_like(w), np.arange(w.size)
     for _ in range(n):
@@ -128,9 +134,104 @@ def axisymmetry_defect(model, x, rotation=None):
         idx = perm[idx]
     mean /= n
     scale = np.max(np.abs(w))
-    return float(np.max(np.abs(w - mean)) / scale) if scale > 0 else 0.0
+    defect = float(np.max(np.abs(w - mean)) / scale) if scale > 0 else 0.0
+    if reference is None:
+        return defect
+    return max(defect, locked_harmonic_excess(model, x, reference, imprint_factor,
+                                              imprint_floor, n))
 
 
+def _rotation(model, rotation=None):
+    """The :func:`mesh_rotation` of the model's mesh, cached on the model."""
+    if rotation is None:
+        rotation = getattr(model, "_wrinkling_rotation", None)
+        if rotation is None:
+            rotation = mesh_rotation(model.mesh)
+            model._wrinkling_rotation = rotation
+    return rotation
+
+
+def _mesh_rings(model):
+    """``(ring, theta, counts)`` of the model's mesh, cached: each vertex's ring (the vertices
+    at one radius, to 1e-9 of the mesh radius; the pole is a ring of one), its angle and each
+    ring's vertex count."""
+    rings = getattr(model, "_wrinkling_rings", None)
+    if rings is None:
+        p = model.mesh.p
+        r = np.hypot(p[0], p[1])
+        order = np.argsort(r)
+        ring = np.empty(r.size, dtype=np.int64)
+        ring[order] = np.concatenate([[0], np.cumsum(np.diff(r[order]) > 1e-9 * r.max())])
+        rings = model._wrinkling_rings = (ring, np.arctan2(p[1], p[0]), np.bincount(ring))
+    return rings
+
+
+def locked_harmonics(model, x, wave_numbers):
+    r"""Amplitudes ``2 |c_m|`` of the deflection of ``x`` on each ring of the mesh, for the
+    given wave numbers: ``c_m = (1/N) Σ_j W_j e^{-i m θ_j}`` over the ``N`` vertices of a ring
+    (an exact discrete Fourier coefficient: every layout's rings are equally spaced).
+
+    Returns
+    -------
+    ndarray, shape (n_rings, len(wave_numbers))
+        Units of ``W``; 0 where a ring has fewer than ``2 m + 1`` vertices (``m`` unresolved).
+    """
+    ring, theta, counts = _mesh_rings(model)
+    w = model.nodal_deflection(x)
+    m = np.asarray(wave_numbers, dtype=float)
+    phase = np.outer(theta, m)
+    amp = np.zeros((counts.size, m.size))
+    for j in range(m.size):     # loop over the few locked wave numbers
+        re = np.bincount(ring, w * np.cos(phase[:, j]), counts.size)
+        im = np.bincount(ring, w * np.sin(phase[:, j]), counts.size)
+        amp[:, j] = 2 * np.hypot(re, im) / counts
+    return np.where(counts[:, None] >= 2 * m[None, :] + 1, amp, 0.0)
+
+
+def locked_harmonic_excess(model, x, reference, imprint_factor=8.0, imprint_floor=1e-6,
+                           order=None):
+    r"""How far ``x`` has left the discrete axisymmetric branch in the wave numbers the mesh's
+    rotation average cannot see, ``m = n, 2n, ...`` (as far as the rings resolve them).
+
+    Rule: ``max over locked m of (A_m(x) - imprint_factor · A_m(reference)) / max |W(x)|
+    - imprint_floor``, ``A_m`` the largest ring amplitude of :func:`locked_harmonics` over the
+    mesh's rings, the ``reference`` the branch at the same depth (a bisection point's
+    axisymmetric predictor, the saddle a switch starts from).  Why: the discrete axisymmetric
+    state of a mesh of rotation order ``n`` carries those harmonics itself (the imprint),
+    growing as the mode softens, so no absolute tolerance separates it from a wrinkle of the
+    same ``m``; a predictor O(w²) close follows the imprint to well within ``imprint_factor``,
+    while a locked wrinkle jumps past it (by 20x or more on the small caps of
+    tests/test_follow_any_mesh.py); the floor keeps harmonics whose imprint is near round-off
+    from counting (a wrinkle that small is left to the inertia).  Not for long
+    extrapolations: across a path step the higher harmonics of the imprint grow up to 20x.
+
+    Parameters
+    ----------
+    model : femshell.fem.model.ShellModel
+    x, reference : ndarray, shape (n_dofs,)
+        The state and a discrete axisymmetric equilibrium of the same mesh.
+    imprint_factor : float, default 8
+    imprint_floor : float, default 1e-6
+        Relative to ``max |W|`` (the follower passes :attr:`FollowOptions.wrinkled_asymmetry`).
+    order : int, optional
+        The rotation order ``n`` (:func:`mesh_rotation`, cached, if omitted).
+
+    Returns
+    -------
+    float
+        Positive where a locked wrinkle grew; 0 where the rings resolve no ``m = 0 mod n`` (or
+        ``n = 1``).
+    """
+    n = _rotation(model)[0] if order is None else int(order)
+    _, _, counts = _mesh_rings(model)
+    locked = np.arange(n, counts.max() // 2 + 1, n) if n > 1 else np.zeros(0)
+    w = model.nodal_deflection(x)
+    scale = np.max(np.abs(w))
+    if locked.size == 0 or scale == 0:
+        return 0.0
+    own = locked_harmonics(model, x, locked).max(axis=0)
+    imprint = locked_harmonics(model, reference, locked).max(axis=0)
+    return float(np.max(own - imprint_factor * imprint) / scale - imprint_floor)
 
 
 def ring_spectrum(points, values, radii, m_max):

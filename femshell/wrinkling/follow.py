@@ -416,6 +416,8 @@ class BranchFollower:
         depth: carrying the near-threshold wrinkles to the step's depth in one solve is slow
         (the LM shift stays large while the wrinkles grow); the path continues from it in short
         steps.  None if that fails (the step's saddle is then perturbed)."""
+        if getattr(onset, "departure", None) is not None:
+            return self._switched_by_departure(onset)
         d_s = onset.mode_delta
         if d_s != onset.bracket[1] or onset.negative == 0:
             return None
@@ -428,19 +430,44 @@ class BranchFollower:
             log.warning("follow: perturbing the step's saddle at delta %g instead", delta)
             return None
         result, imp = slid
-        x_w = cons_s.expand(result.state)
+        return self._switched(cons_s, d_s, onset, cons_s.expand(result.state), onset.state,
+                              dict(imp, iterations=result.iterations, energy=result.energy,
+                                   e_axi=e_axi))
+
+    def _switched_by_departure(self, onset):
+        """The switch where the bisection's Newton already left the branch at the bracket's
+        unstable end (:attr:`Onset.departure`): that equilibrium is the wrinkled state just past
+        the onset.  Why: where the wave number is locked to the mesh's rotation the bifurcation
+        is imperfect -- no axisymmetric saddle to perturb, the wrinkle grows out of the branch
+        continuously -- and a slide from the branch would only find it again.  The energy drop
+        is NaN: no axisymmetric equilibrium at that depth to compare with."""
+        d_s = onset.bracket[1]
+        x_w, x_axi = onset.departure
+        cons_s = indenter_constraints(self.model, self.constraints, self.x_p, self.kind,
+                                      self.punch_radius)(d_s)
+        log.info("follow: the bisection left the branch at delta %.6g (m = %d%s): the switch "
+                 "starts there", d_s, onset.m_departure,
+                 ", locked to the mesh's rotation" if onset.locked else "")
+        return self._switched(cons_s, d_s, onset, x_w, x_axi,
+                              dict(kind="departure", wave_number=onset.m_departure,
+                                   iterations=0, energy=float("nan"), e_axi=float("nan")))
+
+    def _switched(self, cons_s, d_s, onset, x_w, x_axi, imp):
+        """``(x, columns)`` from the wrinkled equilibrium ``x_w`` the switch reached at depth
+        ``d_s``, escaped from any saddle, with the normal-form predictor set up about the
+        axisymmetric ``x_axi`` there; ``imp``: the imperfection record with the switch's Newton
+        ``iterations``, its ``energy`` and the axisymmetric state's, ``e_axi``."""
         rec = self._check(cons_s, x_w)
         log.info("follow: left the branch at delta %.6g (%s, m = %d; newton %d): energy drop "
                  "%.3e, negative %d, asymmetry %.1e", d_s, imp["kind"], imp["wave_number"],
-                 result.iterations, e_axi - result.energy, rec["negative_eigenvalues"],
+                 imp["iterations"], imp["e_axi"] - imp["energy"], rec["negative_eigenvalues"],
                  rec["asymmetry"])
         x_kept, out = self._escape(cons_s, d_s, x_w, rec)
         if x_kept is x_w and onset.delta_c < d_s and self.stable[0] < d_s:
-            self._normal_form = dict(delta_c=onset.delta_c, delta_s=d_s, x_axi=onset.state,
-                                     slope=(onset.state - self.stable[1])
-                                     / (d_s - self.stable[0]))
-        out["energy_drop"] = float(e_axi - out["energy"])
-        out["extra_iterations"] += result.iterations
+            self._normal_form = dict(delta_c=onset.delta_c, delta_s=d_s, x_axi=x_axi,
+                                     slope=(x_axi - self.stable[1]) / (d_s - self.stable[0]))
+        out["energy_drop"] = float(imp["e_axi"] - out["energy"])
+        out["extra_iterations"] += imp["iterations"]
         out.update(perturbed=True, imperfection=imp["kind"],
                    imperfection_wave_number=int(imp["wave_number"]), switched_delta=float(d_s))
         out.setdefault("wave_number", wave_number(self.model, x_kept, self.radii))

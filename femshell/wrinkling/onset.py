@@ -45,6 +45,16 @@ def indenter_constraints(model, constraints, x_p, kind, punch_radius):
     return lambda delta: constraints.with_prescribed(dofs, base - delta * shift)
 
 
+def branch_asymmetry(model, x, reference=None, options: FollowOptions = FOLLOW_DEFAULTS):
+    """:func:`axisymmetry_defect` of ``x`` with the follower's rules: against the axisymmetric
+    ``reference`` at the same depth (None: the rotation average alone), locked wave numbers
+    counting past ``options.imprint_factor`` times its imprint plus
+    ``options.wrinkled_asymmetry``."""
+    return axisymmetry_defect(model, x, reference=reference,
+                              imprint_factor=options.imprint_factor,
+                              imprint_floor=options.wrinkled_asymmetry)
+
+
 def _inertia(K):
     """``(factor, negative, singular)`` of the reduced tangent ``K``: its factorization, the
     negative-eigenvalue count (None where the backend gives no inertia) and whether it raised
@@ -57,7 +67,7 @@ def _inertia(K):
         return None, None, True
 
 
-def equilibrium_stability(model, cons, x, k, radii, eigen=True, keep=None,
+def equilibrium_stability(model, cons, x, k, radii, eigen=True, keep=None, reference=None,
                           options: FollowOptions = FOLLOW_DEFAULTS):
     """Stability record of the equilibrium ``x`` (shape (n_dofs,)) under ``cons``, and
     ``(vals, modes)`` (the ``k`` lowest eigenpairs, modes global; ``[nan], None`` unless
@@ -72,7 +82,11 @@ def equilibrium_stability(model, cons, x, k, radii, eigen=True, keep=None,
     ``keep``: a dict that receives the tangent ``"tangent"``, its reduction ``"K"`` and the
     reduction's ``"factor"`` (the one that gave the inertia; None where the factorization found
     the tangent singular), for a later :func:`femshell.solve.stability.nearest_eigenpair` or
-    :func:`femshell.solve.path.tangent_predictor`."""
+    :func:`femshell.solve.path.tangent_predictor`.
+
+    ``reference``: the discrete axisymmetric branch at this depth (e.g. the predictor a
+    bisection point was solved from), against which :func:`axisymmetry_defect` also measures
+    the wave numbers its rotation average cannot see; None: the rotation average alone."""
     t0 = time.perf_counter()
     tangent = model.tangent(x)
     K = model.reduce_tangent(tangent, cons)
@@ -87,7 +101,7 @@ def equilibrium_stability(model, cons, x, k, radii, eigen=True, keep=None,
         vals, vecs = lowest_eigenpairs(K, k=k)   # shifted by -1e-6: K - σD is regular
         modes = cons.Z @ vecs
         m = wave_number(model, modes[:, 0], radii)
-    asymmetry = axisymmetry_defect(model, x)
+    asymmetry = branch_asymmetry(model, x, reference, options)
     if negative is None:                 # no inertia: the signs of the eigenvalues
         scale = np.abs(vals).max()
         wrinkled = asymmetry > options.asymmetry_tol
@@ -292,6 +306,14 @@ class Onset:
     m_departure : int
         Where Newton left the axisymmetric branch inside the final bracket's unstable side: the
         wave number of the departure ``W - W_predictor`` (-1 if it never left).
+    departure : tuple ``(x, x_predictor)`` or None
+        Where the bracket's unstable end ``bracket[1]`` is a state that left the branch: that
+        equilibrium (a wrinkled state just past the onset) and its axisymmetric predictor.
+    locked : bool
+        That state left the branch in a wave number ``m = 0 mod`` the mesh's rotation order
+        only (:func:`femshell.wrinkling.diagnostics.locked_harmonic_excess`): the mesh's imprint
+        makes that bifurcation imperfect, the wrinkle grows continuously out of the branch, and
+        the bracket stops at ``tol``.
     steps : list of dict
         Stability records: the path steps (``stage = "indent"``) and the bisection points
         (``stage = "bisect"``), each with ``delta`` and the :data:`STABILITY_COLUMNS`, plus
@@ -311,6 +333,8 @@ class Onset:
     eigenvalues: np.ndarray = field(repr=False, default=None)
     wave_numbers: np.ndarray = field(repr=False, default=None)
     m_departure: int = -1
+    departure: tuple = field(repr=False, default=None)
+    locked: bool = False
     steps: list = field(repr=False, default_factory=list)
     wall_s: float = 0.0
 
@@ -355,7 +379,8 @@ def _bracket_predictor(d, lo, x_lo, previous, axi_hi):
 def _bracket_open(lo, hi, negative_hi, tol, pair_tol):
     """Whether to bisect on: the bracket is wider than ``tol`` (relative), or, down to
     ``pair_tol``, its unstable end is not known to hold a single ``cos / sin`` pair
-    (``negative_hi`` None where that end left the branch)."""
+    (``negative_hi`` None where that end left the branch; 0 where it left in a locked wave
+    number, which no narrower bracket isolates)."""
     if hi - lo > tol * hi:
         return True
     return (negative_hi is None or negative_hi > 2) and hi - lo > pair_tol * hi
@@ -374,24 +399,29 @@ def _bisection_point(model, cons, delta, guess, newton_options, asymmetry_tol, o
         result = newton(EquilibriumProblem(model, cons), cons.restrict(guess), **newton_options)
     except NewtonFailure as err:
         x, iterations = cons.expand(err.state), len(err.history) - 1
-        if axisymmetry_defect(model, x) <= asymmetry_tol:
+        if branch_asymmetry(model, x, guess, options) <= asymmetry_tol:
             raise
         return x, iterations, float(err.history[-1]["residual"])
     return cons.expand(result.state), result.iterations, result.residual
 
 
-def _bisection_record(model, cons, delta, solved, k, radii, asymmetry_tol, options):
-    """The stability record (``stage = "bisect"``) of a solved trial depth, and whether its
-    state left the axisymmetric branch."""
+def _bisection_record(model, cons, delta, solved, guess, k, radii, asymmetry_tol, options):
+    """The stability record (``stage = "bisect"``) of a solved trial depth, whether its state
+    left the axisymmetric branch and whether only in a locked wave number: measured against its
+    axisymmetric predictor ``guess`` (the branch at that depth; :func:`axisymmetry_defect`), so
+    that every ``m`` counts."""
     x, iterations, residual = solved
-    rec, _, _ = equilibrium_stability(model, cons, x, k, radii, eigen=False, options=options)
+    rec, _, _ = equilibrium_stability(model, cons, x, k, radii, eigen=False, reference=guess,
+                                      options=options)
     left = rec["asymmetry"] > asymmetry_tol
+    locked = left and axisymmetry_defect(model, x) <= asymmetry_tol
     rec = dict(stage="bisect", delta=delta,
                newton_iterations=iterations, residual=residual,
                branch="left axisymmetric" if left else "axisymmetric", **rec)
-    log.info("onset bisection: delta %.8g  negative %d  newton %d  asymmetry %.1e",
-             delta, rec["negative_eigenvalues"], rec["newton_iterations"], rec["asymmetry"])
-    return rec, left
+    log.info("onset bisection: delta %.8g  negative %d  newton %d  asymmetry %.1e%s",
+             delta, rec["negative_eigenvalues"], rec["newton_iterations"], rec["asymmetry"],
+             "  (left in a locked wave number)" if locked else "")
+    return rec, left, locked
 
 
 def _onset_of_bracket(model, at, bracket, axi_hi, departure, steps, k, radii, t0, options):
@@ -405,11 +435,15 @@ def _onset_of_bracket(model, at, bracket, axi_hi, departure, steps, k, radii, t0
     rec, vals, modes = equilibrium_stability(model, at(mode_delta), x_mode, k, radii, eigen=True,
                                              options=options)
     waves = np.array([wave_number(model, modes[:, j], radii) for j in range(modes.shape[1])])
-    onset = Onset(delta_c=0.5 * (lo + hi), m_c=int(waves[0]), lowest_eigenvalue=float(vals[0]),
-                  bracket=(lo, hi), mode=modes[:, 0], mode_delta=mode_delta, state=x_mode,
-                  negative=rec["negative_eigenvalues"], eigenvalues=vals, wave_numbers=waves,
-                  m_departure=-1 if departure is None else wave_number(model, departure[1],
-                                                                        radii),
+    m_departure = -1 if departure is None else wave_number(model, departure[1] - departure[2],
+                                                           radii)
+    at_hi = departure is not None and departure[0] == hi
+    locked = at_hi and departure[3]      # then the wrinkle that grew is the critical one
+    onset = Onset(delta_c=0.5 * (lo + hi), m_c=m_departure if locked else int(waves[0]),
+                  lowest_eigenvalue=float(vals[0]), bracket=(lo, hi), mode=modes[:, 0],
+                  mode_delta=mode_delta, state=x_mode, negative=rec["negative_eigenvalues"],
+                  eigenvalues=vals, wave_numbers=waves, m_departure=m_departure,
+                  departure=departure[1:3] if at_hi else None, locked=locked,
                   steps=steps, wall_s=time.perf_counter() - t0)
     log.info("onset: delta_c = %.6g in [%.8g, %.8g], m_c = %d (mode at delta %.8g, lowest "
              "eigenvalue %.3e, %d negative), departure m = %d", onset.delta_c, lo, hi,
@@ -475,23 +509,26 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
     at = indenter_constraints(model, constraints, pressurized_state, kind, punch_radius)
     newton_kw = dict(rtol=options.rtol)
     newton_kw.update(newton_options or {})
-    axi_hi = (hi, x_hi) if axisymmetry_defect(model, x_hi) <= asymmetry_tol else None
     if previous is not None and not previous[0] < lo:
         previous = None
+    reference = _bracket_predictor(hi, lo, x_lo, previous, None)
+    on_branch = branch_asymmetry(model, x_hi, reference, options) <= asymmetry_tol
+    axi_hi = (hi, x_hi) if on_branch else None
     departure, negative_hi, steps = None, None, []
     while _bracket_open(lo, hi, negative_hi, tol, pair_tol):
         mid = 0.5 * (lo + hi)
         cons = at(mid)
         guess = _bracket_predictor(mid, lo, x_lo, previous, axi_hi)
         solved = _bisection_point(model, cons, mid, guess, newton_kw, asymmetry_tol, options)
-        rec, left = _bisection_record(model, cons, mid, solved, k, radii, asymmetry_tol, options)
+        rec, left, locked = _bisection_record(model, cons, mid, solved, guess, k, radii,
+                                              asymmetry_tol, options)
         steps.append(rec)
         if rec["negative_eigenvalues"] == 0 and not left:
             previous, (lo, x_lo) = (lo, x_lo), (mid, solved[0])
         else:
             hi = mid
             if left:
-                departure, negative_hi = (mid, solved[0] - guess), None
+                departure, negative_hi = (mid, solved[0], guess, locked), 0 if locked else None
             else:
                 axi_hi, negative_hi = (mid, solved[0]), rec["negative_eigenvalues"]
     return _onset_of_bracket(model, at, ((lo, x_lo), hi), axi_hi, departure, steps, k, radii,

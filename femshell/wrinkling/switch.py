@@ -187,8 +187,9 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
         wrinkled, > 0 when wrinkling lowers the energy), ``negative_eigenvalues``,
         ``lowest_eigenvalue``, ``minimum`` (no negative eigenvalue: a stable wrinkled state),
         ``wave_number`` (of ``W - W_axisym``), ``wrinkle_amplitude`` (``max |W - W_axisym|``),
-        ``asymmetry`` (:func:`axisymmetry_defect`), ``wrinkled`` (``asymmetry >
-        options.wrinkled_asymmetry``: the solution left the axisymmetric branch), ``wall_s``.
+        ``asymmetry`` (:func:`axisymmetry_defect` against ``x_axisym``: every ``m`` counts),
+        ``wrinkled`` (``asymmetry > options.wrinkled_asymmetry``: the solution left the
+        axisymmetric branch), ``wall_s``.
 
     Raises
     ------
@@ -206,7 +207,7 @@ def switch_branch(model, constraints, x_axisym, mode_or_seed="mode", amplitude=1
     result = newton(problem, constraints.restrict(x_axisym + dx), **newton_kw)
     x = constraints.expand(result.state)
     stab, _, _ = equilibrium_stability(model, constraints, x, k, radii, eigen=True,
-                                       options=options)
+                                       reference=x_axisym, options=options)
     info = _switch_info(model, x, x_axisym, rec, result, e_axi, stab, radii)
     info["wrinkled"] = info["asymmetry"] > options.wrinkled_asymmetry
     info["wall_s"] = time.perf_counter() - t0

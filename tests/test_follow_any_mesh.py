@@ -1,0 +1,122 @@
+"""The follower on any mesh: the asymmetry measure sees every wave number, and the onset
+bisection and the switch converge where the onset's wave number is a multiple of the mesh's
+rotation order (femshell.wrinkling.diagnostics.locked_harmonic_excess) and on the graded layout.
+
+Fast: the measure on a synthetic deflection.  Slow-ish (~30-50 s each at one thread): a
+tau = 60 cap of radius 5 (level -1, P1 in-plane), point indenter and flat punch, followed
+past the onset on a polar mesh whose rotation order divides the onset's wave number (the old
+rotation average reads round-off on those wrinkles) and on the graded layout.
+"""
+
+import numpy as np
+import pytest
+
+from femshell.fem.mesh import polar_mesh, recipe_for
+from femshell.fem.model import ShellModel
+from femshell.options import FollowOptions, StepControl
+from femshell.solve.path import indent, pressurize
+from femshell.wrinkling import BranchFollower, axisymmetry_defect, mesh_rotation
+from femshell.wrinkling.diagnostics import locked_harmonic_excess
+
+from conftest import vertex_deflection_dofs
+
+TAU, CAP, PUNCH = 60.0, 5.0, 0.3
+
+#: 1D NT onsets of these caps (femshell.reference.near_threshold.near_threshold_onset(60, 0.3,
+#: cap_radius=5) and the same with indenter="flat", punch_radius=0.3): (delta_c, m_c)
+NT_ONSET = {"point": (3.6081, 10), "flat": (3.2047, 12)}
+
+#: (kind, layout, first_sectors, depths): rotation order 6 (12 first-ring sectors, alternating
+#: diagonals) under the point indenter's m_c = 12, order 7 under the flat punch's m_c = 14;
+#: the graded layout's order is the prime 29 > m_max
+CASES = [("point", "polar", 12, (3.0, 3.8)), ("flat", "polar", 14, (2.5, 3.6)),
+         ("point", "graded", 8, (2.5, 3.6)), ("flat", "graded", 8, (2.5, 3.6))]
+
+
+def _model(kind, layout, first_sectors, delta_max):
+    recipe = recipe_for(CAP, 24, delta_max=delta_max, tau=TAU,
+                        punch_radius=PUNCH if kind == "flat" else None,
+                        elements_per_wavelength=6.0, level=-1, first_sectors=first_sectors,
+                        onset_band=True, layout=layout)
+    return ShellModel(polar_mesh(recipe), TAU, 0.3, inplane="P1")
+
+
+def test_the_measure_sees_a_wrinkle_locked_to_the_mesh_rotation():
+    # a deflection profile with the mesh's own m = 12 imprint (1e-4), and the same plus an
+    # m = 12 wrinkle 20x the imprint: the rotation average (order 6) reads round-off on both,
+    # the locked-harmonic excess over the imprinted state sees the wrinkle only
+    model = _model("point", "polar", 12, 3.8)
+    n, _ = mesh_rotation(model.mesh)
+    assert n == 6
+    x, y = model.mesh.p
+    r, theta = np.hypot(x, y), np.arctan2(y, x)
+    band = np.exp(-((r - 1.0) / 0.4) ** 2)
+    profile = -3.0 * np.exp(-r ** 2 / 4)
+    dofs = vertex_deflection_dofs(model)
+
+    def state(amplitude):
+        out = np.zeros(model.n_dofs)
+        out[dofs] = profile + amplitude * band * np.cos(12 * theta)
+        return out
+
+    axi, wrinkled = state(1e-4), state(2e-3)
+    assert axisymmetry_defect(model, wrinkled) < 1e-12
+    assert locked_harmonic_excess(model, axi, axi) < 0
+    assert locked_harmonic_excess(model, wrinkled, axi) == pytest.approx(
+        (2e-3 - 8 * 1e-4) / 3.0 - 1e-6, rel=0.05)
+    assert axisymmetry_defect(model, wrinkled, reference=axi) > 1e-4
+
+
+@pytest.fixture(scope="module", params=CASES, ids=[f"{c[0]}-{c[1]}" for c in CASES])
+def followed(request):
+    """The case followed past the onset: ``(case, model, onset, steps)``."""
+    kind, layout, sectors, depths = request.param
+    model = _model(kind, layout, sectors, depths[-1])
+    constraints = model.clamped_edge()
+    x_p = pressurize(model, constraints, pressure_steps=2).state
+    punch = PUNCH if kind == "flat" else None
+    located, steps = [], []
+    follower = BranchFollower(model, constraints, x_p, kind=kind, punch_radius=punch,
+                              on_onset=located.append, options=FollowOptions(onset_tol=1e-2))
+    indent(model, constraints, x_p, list(depths), kind=kind, punch_radius=punch,
+           control=StepControl(initial_step=1.5, max_step=1.5), follower=follower,
+           on_step=lambda rec, x: steps.append(dict(rec)), max_iter=10)
+    return request.param, model, located[0], steps
+
+
+def test_the_onset_agrees_with_1d_nt_on_any_mesh(followed):
+    # 1D NT: NT_ONSET.  Tolerances: this coarse mesh (level -1) softens the onset by ~3 % on
+    # every layout (measured 3.49 / 3.52 point, 3.11 / 3.12 flat, polar / graded; 3.50 on a
+    # polar mesh of order 10, where m_c = 12 is not locked): 5 % and m_c +-2
+    (kind, layout, sectors, _), model, onset, _ = followed
+    delta_nt, m_nt = NT_ONSET[kind]
+    assert onset.delta_c == pytest.approx(delta_nt, rel=0.05)
+    assert abs(onset.m_c - m_nt) <= 2
+    n, _ = mesh_rotation(model.mesh)
+    if layout == "polar":
+        assert onset.m_c % n == 0       # the case the rotation average is blind to
+    else:
+        assert n > 24
+
+
+def test_the_switch_leaves_the_branch_and_the_path_stays_on_minima(followed):
+    (kind, layout, _, depths), _, onset, steps = followed
+    assert steps[-1]["delta"] == pytest.approx(depths[-1])          # no path failure
+    switched = [r for r in steps if r.get("perturbed")]
+    assert switched and switched[0]["delta"] == pytest.approx(onset.bracket[1])
+    after = [r for r in steps if r["delta"] >= onset.bracket[1]]
+    assert all(r["branch"] == "left axisymmetric" and r["minimum"] for r in after)
+    assert all(r["negative_eigenvalues"] == 0 for r in steps if r["delta"] < onset.bracket[0])
+
+
+def test_a_locked_onset_stops_at_tol_and_switches_from_the_departure(followed):
+    # point indenter, order 6: the mesh's m = 12 imprint makes that bifurcation imperfect; the
+    # bisection sees Newton leave the branch in m = 12 (not a saddle, 0 negative eigenvalues),
+    # stops at onset_tol instead of narrowing to pair_tol, and the switch starts from that state
+    (kind, layout, _, _), _, onset, steps = followed
+    if (kind, layout) != ("point", "polar"):
+        pytest.skip("the locked onset is the point indenter's on the order-6 polar mesh")
+    assert onset.locked and onset.m_departure == 12
+    assert onset.bracket[1] - onset.bracket[0] > 1e-3 * onset.bracket[1]
+    switched = next(r for r in steps if r.get("perturbed"))
+    assert switched["imperfection"] == "departure"
