@@ -120,3 +120,4 @@ def test_a_locked_onset_stops_at_tol_and_switches_from_the_departure(followed):
     assert onset.bracket[1] - onset.bracket[0] > 1e-3 * onset.bracket[1]
     switched = next(r for r in steps if r.get("perturbed"))
     assert switched["imperfection"] == "departure"
+    assert switched["asymmetry"] > 1e-4          # measured against the branch at that depth

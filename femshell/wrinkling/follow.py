@@ -349,12 +349,14 @@ class BranchFollower:
 
     # -- after each converged step -----------------------------------------------------------
 
-    def _check(self, cons, x):
+    def _check(self, cons, x, reference=None):
         """The step's stability columns, ``branch`` included; the check's factorization is kept
-        (``_tangent``) for the neutral-mode test and the next predictor."""
+        (``_tangent``) for the neutral-mode test and the next predictor.  ``reference``: the
+        axisymmetric state at this depth, where known (the switch), for the asymmetry."""
         self._tangent = {}
         rec, _, _ = equilibrium_stability(self.model, cons, x, self.k, self.radii, self.eigen,
-                                          keep=self._tangent, options=self.options)
+                                          keep=self._tangent, reference=reference,
+                                          options=self.options)
         # once left, the path is off the branch even when the asymmetry measure cannot see it
         # (modes with m = 0 mod the mesh's rotation order)
         on_branch = self.axisymmetric and rec["asymmetry"] <= self.options.asymmetry_tol
@@ -457,7 +459,7 @@ class BranchFollower:
         ``d_s``, escaped from any saddle, with the normal-form predictor set up about the
         axisymmetric ``x_axi`` there; ``imp``: the imperfection record with the switch's Newton
         ``iterations``, its ``energy`` and the axisymmetric state's, ``e_axi``."""
-        rec = self._check(cons_s, x_w)
+        rec = self._check(cons_s, x_w, reference=x_axi)
         log.info("follow: left the branch at delta %.6g (%s, m = %d; newton %d): energy drop "
                  "%.3e, negative %d, asymmetry %.1e", d_s, imp["kind"], imp["wave_number"],
                  imp["iterations"], imp["e_axi"] - imp["energy"], rec["negative_eigenvalues"],

@@ -511,9 +511,8 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
     newton_kw.update(newton_options or {})
     if previous is not None and not previous[0] < lo:
         previous = None
-    reference = _bracket_predictor(hi, lo, x_lo, previous, None)
-    on_branch = branch_asymmetry(model, x_hi, reference, options) <= asymmetry_tol
-    axi_hi = (hi, x_hi) if on_branch else None
+    # (a path step's state: the rotation average only, see locked_harmonic_excess)
+    axi_hi = (hi, x_hi) if axisymmetry_defect(model, x_hi) <= asymmetry_tol else None
     departure, negative_hi, steps = None, None, []
     while _bracket_open(lo, hi, negative_hi, tol, pair_tol):
         mid = 0.5 * (lo + hi)
