@@ -2,8 +2,10 @@
 rotation and the asymmetry of a state.
 
 Rule: a wave number is the dominant azimuthal Fourier component of the deflection on rings,
-amplitude-weighted; the asymmetry is measured against the mesh's own rotation.  Why: the discrete
-"axisymmetric" states are invariant only under the mesh's rotation, not under every rotation.
+amplitude-weighted; the asymmetry is measured against the mesh's own rotation and, for the wave
+numbers that rotation keeps (``m = 0 mod n``), against the axisymmetric branch at the same depth.
+Why: the discrete "axisymmetric" states are invariant only under the mesh's rotation, not under
+every rotation, and carry its harmonics themselves.
 """
 
 from __future__ import annotations
@@ -106,9 +108,9 @@ def axisymmetry_defect(model, x, rotation=None, reference=None, imprint_factor=8
       :func:`mesh_rotation` (order ``n``): round-off (~1e-13) on the axisymmetric branch,
       O(wrinkle amplitude) on a wrinkled state -- except for wrinkles with ``m = 0 mod n``
       (``m = 16, 24`` at ``n = 8``), which the average keeps;
-    - with a ``reference`` (an axisymmetric equilibrium of the same mesh, e.g. the last stable
-      step), the :func:`locked_harmonic_excess` over it: those locked wave numbers, measured
-      against the mesh's own imprint on the branch.
+    - with a ``reference`` (the axisymmetric branch at the same depth, e.g. the predictor a
+      bisection point was solved from), the :func:`locked_harmonic_excess` over it: those
+      locked wave numbers, measured against the mesh's own imprint on the branch.
 
     Parameters
     ----------
