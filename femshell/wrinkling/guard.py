@@ -92,12 +92,24 @@ class StabilityGuard:
 
     def after_step(self, cons, delta, x, **_checkpoints):
         """The stability columns of a converged step; :class:`OnsetCrossed` if it is unstable
-        or has left the axisymmetric branch (damped Newton can slide off a saddle by itself)."""
-        rec, _, _ = equilibrium_stability(self.model, cons, x, self.k, None)
+        or has left the axisymmetric branch (damped Newton can slide off a saddle by itself,
+        also onto a stable wrinkled state whose m is a multiple of the mesh's rotation order:
+        that departure is measured against :meth:`branch_predictor`)."""
+        rec, _, _ = equilibrium_stability(self.model, cons, x, self.k, None,
+                                          reference=self.branch_predictor(delta))
         if rec["negative_eigenvalues"] > 0 or rec["asymmetry"] > ASYMMETRY_TOL:
             raise OnsetCrossed(self.stable, self.previous, (delta, x), rec["negative_eigenvalues"])
         self.previous, self.stable = self.stable, (delta, x)
         return x, rec
+
+    def branch_predictor(self, delta):
+        """The axisymmetric branch at ``delta`` extrapolated linearly from the last two stable
+        steps (None before there are two): the reference that carries the mesh's own imprint,
+        so a converged step whose locked harmonics grew far past it has left the branch."""
+        if self.previous is None:
+            return None
+        (d1, x1), (d0, x0) = self.stable, self.previous
+        return x1 + (delta - d1) / (d1 - d0) * (x1 - x0)
 
     def _check_failed_step(self, cons, guess, err):
         delta = self.depth(cons)
