@@ -35,6 +35,8 @@ _EPS = sys.float_info.epsilon         # machine epsilon of float64
 
 #: the shift rules :func:`femshell.solve.newton.newton` knows (see ``NewtonOptions.shift_rule``)
 SHIFT_RULES = ("decade", "ser")
+#: how Newton solves its linear systems (see ``NewtonOptions.linear``)
+LINEAR_MODES = ("direct", "inexact")
 
 
 @dataclass(frozen=True)
@@ -94,6 +96,17 @@ class NewtonOptions:
     max_krylov: int = 3
     # a GMRES step whose true residual exceeds this x its forcing term is refused
     krylov_check: float = 10.0
+    # the Newton system: "direct" (a fresh factorization per iteration) or "inexact" (CG
+    # preconditioned by the last factorization, across iterations and steps; supersedes reuse)
+    linear: str = "direct"
+    # inexact: the largest (and the first) Eisenstat-Walker forcing term, CG's relative residual
+    forcing_max: float = 1e-2
+    # inexact: Eisenstat-Walker choice 2, eta = forcing_gamma (r_k / r_(k-1))^forcing_alpha
+    forcing_gamma: float = 0.9
+    # inexact: the exponent of that rule, in (1, 2] (2: as fast as Newton's quadratic rate)
+    forcing_alpha: float = 2.0
+    # inexact: CG iterations past which the factor counts as aged and is refactorized
+    krylov_max_iter: int = 15
 
     def __post_init__(self):
         own = "NewtonOptions"
@@ -117,6 +130,15 @@ class NewtonOptions:
         _require(0 < self.armijo < 1, own, "armijo", self.armijo, "in (0, 1)")
         _require(self.min_alpha < 1, own, "min_alpha", self.min_alpha, "< 1")
         _require(self.max_krylov >= 1, own, "max_krylov", self.max_krylov, ">= 1")
+        _require(self.linear in LINEAR_MODES, own, "linear", self.linear,
+                 "one of " + ", ".join(map(repr, LINEAR_MODES)))
+        _require(0 < self.forcing_max < 1, own, "forcing_max", self.forcing_max, "in (0, 1)")
+        _require(0 < self.forcing_gamma <= 1, own, "forcing_gamma", self.forcing_gamma,
+                 "in (0, 1]")
+        _require(1 < self.forcing_alpha <= 2, own, "forcing_alpha", self.forcing_alpha,
+                 "in (1, 2]")
+        _require(isinstance(self.krylov_max_iter, int) and self.krylov_max_iter >= 1, own,
+                 "krylov_max_iter", self.krylov_max_iter, "an integer >= 1")
 
     @property
     def energy_round_off(self) -> float:

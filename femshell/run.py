@@ -78,8 +78,12 @@ def build_model(scene: Scene):
 def _newton_options(scene: Scene) -> dict:
     """The scene's :class:`femshell.options.NewtonOptions` fields, as keywords for the solvers."""
     solver = scene.solver
-    return dict(rtol=solver.tol, max_iter=solver.max_iter,
-                rtol_stagnation=solver.rtol_stagnation)
+    options = dict(rtol=solver.tol, max_iter=solver.max_iter,
+                   rtol_stagnation=solver.rtol_stagnation)
+    if solver.linear != "direct":
+        options.update(linear=solver.linear, forcing_max=solver.forcing_max,
+                       krylov_max_iter=solver.krylov_max_iter)
+    return options
 
 
 def step_control(scene: Scene):
@@ -171,16 +175,18 @@ def run_scene(scene: Scene, out: str | Path, resume: bool = False, overwrite: bo
     return run.summary
 
 
-def _factorizations_since():
+def _factorizations_since(count=None):
     """``counted()``: sparse factorizations made since the last call (the first: since now) --
     a step's Newton iterations, LM shifts that were raised, its stability check, bisection and
-    eigen-solves: the cost unit of a path on one mesh (``steps.csv`` column)."""
+    eigen-solves: the cost unit of a path on one mesh (``steps.csv`` column); with ``count``
+    (e.g. :func:`femshell.solve.krylov.krylov_count`) that count's difference instead."""
     from femshell.solve.linalg import factorization_count
 
-    last = [factorization_count()]
+    count = count or factorization_count
+    last = [count()]
 
     def counted():
-        now = factorization_count()
+        now = count()
         n, last[0] = now - last[0], now
         return n
 
@@ -189,6 +195,7 @@ def _factorizations_since():
 
 def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
     """The pressurized state: computed, or read back from the run folder on resume."""
+    from femshell.solve.krylov import krylov_count
     from femshell.solve.path import pressurize
 
     done = [r for r in run.rows if r.get("stage") == "pressurize"]
@@ -205,14 +212,14 @@ def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
                  done[-1]["step"])
     t0 = time.perf_counter()
 
-    counted = _factorizations_since()
+    counted, krylov = _factorizations_since(), _factorizations_since(krylov_count)
 
     def on_step(record, x):
         run.add_step(dict(stage="pressurize", load=record["load_factor"], delta=0.0,
                           force=0.0, energy=record["energy"],
                           newton_iterations=record["newton_iterations"],
                           residual=record["residual"], wall_s=record["wall_s"],
-                          factorizations=counted()), state=x)
+                          factorizations=counted(), krylov=krylov()), state=x)
 
     result = pressurize(model, constraints, pressure_steps=steps, y0=y0,
                         on_step=on_step, **_newton_options(scene))
@@ -222,6 +229,7 @@ def _pressurized(scene, run, model, constraints, timings) -> np.ndarray:
 
 
 def _indentation(scene, run, model, constraints, x_p, timings) -> None:
+    from femshell.solve.krylov import krylov_count
     from femshell.solve.path import indent
     from femshell.wrinkling.guard import OnsetCrossed
 
@@ -232,13 +240,13 @@ def _indentation(scene, run, model, constraints, x_p, timings) -> None:
     follower = _follower(scene, run, model, constraints, x_p, rows) \
         or _guard(scene, run, model, constraints, x_p, rows)
 
-    counted = _factorizations_since()
+    counted, krylov = _factorizations_since(), _factorizations_since(krylov_count)
 
     def on_step(record, x):
         record = dict(record, load=1.0)
         if follower is None:
             record.update(outputs.stability(record, x))
-        record["factorizations"] = counted()
+        record["factorizations"], record["krylov"] = counted(), krylov()
         run.add_step(record, state=x)
         onset = getattr(follower, "onset", None)
         if onset is not None and run.summary.get("onset") != onset:

@@ -148,6 +148,9 @@ class SolverSpec:
     step_growth: float = 1.5
     step_shrink: float = 0.7
     first_attempt_max_iter: int = 40
+    linear: str = "direct"
+    forcing_max: float = 1e-2
+    krylov_max_iter: int = 15
 
 
 @dataclass(frozen=True)
@@ -305,6 +308,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                       "Newton iterations of a step's first attempt before it is "
                                       "retried from the same state with max_iter (a step not "
                                       "converged by 40 rarely is by 100)", lo=1, hi=1000),
+        "linear": Key("str", "-", "direct", "direct | inexact", "the Newton system: a fresh "
+                      "factorization per iteration, or CG preconditioned by the last one "
+                      "(kept across iterations and steps; refactorized where CG meets negative "
+                      "curvature or passes krylov_max_iter); the stability check's inertia is "
+                      "always a full factorization", choices=("direct", "inexact")),
+        "forcing_max": Key("float", "-", 1e-2, "[1e-10, 0.5]", "linear = inexact: the largest "
+                           "(and the first) Eisenstat-Walker forcing term, CG's relative "
+                           "residual", lo=1e-10, hi=0.5),
+        "krylov_max_iter": Key("int", "-", 15, "[1, 1000]", "linear = inexact: CG iterations "
+                               "past which the kept factorization is refactorized", lo=1, hi=1000),
     },
     "outputs": {
         "stability": Key("bool", "-", False, "true | false", "stability check at every step"),

@@ -7,7 +7,10 @@ inertia says positive definite; backtracks (Armijo) on the energy along the step
 residual where the energy is flat to its round-off; and lowers the shift after an accepted step
 (``shift_rule``: by a decade, or by the residual ratio).  Every knob is a field of
 :class:`femshell.options.NewtonOptions`; the rules and why are in ``docs/method.md`` ("Newton"),
-their measurements in ``docs/history/solve.md``.
+their measurements in ``docs/history/solve.md``.  With ``linear = "inexact"`` an iteration's
+system is solved instead by CG preconditioned with the last factorization, to the
+Eisenstat–Walker forcing term (:mod:`femshell.solve.krylov`), and refactorized only where that
+fails: the rules below are the same.
 
 Stopping rules (:attr:`NewtonResult.stop_reason`), on the scaled residual ``r = ‖R‖ / R_ref``
 (``R_ref = problem.residual_scale``, else ``max(1, ‖R(y0)‖)``):
@@ -37,6 +40,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from femshell.options import NewtonOptions, OptionsError
+from femshell.solve.krylov import forcing_term, preconditioned_cg, preconditioner
 from femshell.solve.linalg import EquilibratedFactor, equilibrated, shared_solver
 
 __all__ = ["ENERGY_ROUND_OFF", "NewtonFailure", "NewtonResult", "newton", "newton_options"]
@@ -72,6 +76,8 @@ class NewtonResult:
         line-search ``step`` length (0 for the initial record), the ``shift`` μ used, ``wall_s``.
     factorizations : int
         Sparse factorizations made (rejected shifts included).
+    krylov : int
+        CG iterations made (``linear = "inexact"``; 0 otherwise).
     stop_reason : str
         The rule that stopped the iteration (module docstring): ``"converged"``,
         ``"step-stagnation"``, ``"energy-decrement"``, ``"flat-steps"``, ``"no-descent"`` or
@@ -85,6 +91,7 @@ class NewtonResult:
     history: list = field(default_factory=list)
     factorizations: int = 0
     stop_reason: str = "converged"
+    krylov: int = 0
 
     def settled(self, tolerance):
         """Iterations after which the scaled residual stayed at or below ``tolerance`` (e.g.
@@ -202,6 +209,9 @@ def _environment(opts):
     return shift_rule, reuse
 
 
+_REDO = "redo"      # line_search: an inexact step's full length was rejected; solve directly
+
+
 class _Descent:
     """One :func:`newton` solve in progress: the iterate ``y``, its gradient ``g``, ``energy``,
     scaled residual ``res``, the shift ``mu`` to start the next iteration from, the history."""
@@ -219,7 +229,15 @@ class _Descent:
         self.mu, self.t0 = 0.0, time.perf_counter()
         self.flat_tol = opts.energy_round_off        # relative energy round-off
         self.flat_steps = 0
-        self.solver = shared_solver(symmetric=True, n=self.y.size)   # one analysis per size
+        self.inexact = opts.linear == "inexact"
+        if self.inexact:        # the kept factor and its own solver (slots), across steps
+            self.preconditioner = preconditioner(self.y.size, getattr(problem, "model", None))
+            self.solver = self.preconditioner.solver
+        else:
+            self.solver = shared_solver(symmetric=True, n=self.y.size)   # one analysis per size
+        self.krylov = 0
+        self.forcing = self.eta = self.res_previous = None
+        self.direct_until_full = False
         self.cache = reuse_cache if reuse_cache is not None else {}
         if self.cache.get("n") != self.y.size:
             self.cache.clear()
@@ -235,27 +253,89 @@ class _Descent:
     def fail(self, message, reason):
         return NewtonFailure(f"newton: {message}", self.y, self.history, reason=reason)
 
-    def tangent_step(self, K, k):
-        """The step ``p`` from the tangent ``K``: a reused factorization's (GMRES) where that
-        pays, else a fresh, shifted one's; returns ``p``, whether the shift had to be raised,
-        and the ``(factor, S)`` made (None for a reused step)."""
+    def tangent_step(self, K, k, direct=False):
+        """The step ``p`` from the tangent ``K``: an inexact (CG) or reused factorization's
+        (GMRES) where that pays and not ``direct``, else a fresh, shifted one's; returns ``p``,
+        whether the shift had to be raised, and the ``(factor, S)`` made (None for a reused
+        step)."""
         opts = self.opts
-        if self.reuse and self.mu == 0.0 and self.cache.get("factor") is not None:
+        if self.inexact and not direct:
+            p = self.inexact_step(K, k)
+            if p is not None:
+                return p, False, None
+        elif self.reuse and self.mu == 0.0 and self.cache.get("factor") is not None:
             p = _reused_step(K, self.g, self.cache["factor"], opts.krylov_rtol, opts.max_krylov,
                              opts.krylov_check)
             if p is not None:
                 self.reused += 1
                 return p, False, None
         mu_tried = self.mu
+        if self.inexact:
+            self.preconditioner.release()       # its slot for the new factor
+            self.eta = None                     # an exact solve: no forcing to carry
         try:
             p, self.mu, factor = _shifted_step(self.solver, K, self.g, self.mu, opts.mu0,
                                                opts.mu_max, opts.shift_raise)
         except np.linalg.LinAlgError as err:
             raise self.fail(f"{err} at iteration {k}", "no-shift") from err
         self.factorizations += 1
-        if self.reuse:
+        if self.inexact:
+            self.preconditioner.keep(factor)
+        elif self.reuse:
             self.cache.update(n=self.y.size, factor=factor if self.mu == 0.0 else None)
         return p, self.mu > mu_tried, factor
+
+    def inexact_step(self, K, k):
+        """``p`` solving ``(K + μ D) p = -g`` by CG preconditioned with the kept factorization,
+        to the forcing term; None where that does not serve (no factor kept, a damped step
+        still being mended, the neutral-mode rule's window, which needs this iterate's own
+        factorization; negative curvature; more than ``krylov_max_iter`` iterations; no
+        descent): the caller then refactorizes."""
+        opts, kept = self.opts, self.preconditioner
+        if kept.factor is None or self.direct_until_full or (
+                k > opts.neutral_stop_after
+                and self.res <= opts.neutral_try_above * opts.rtol_stagnation):
+            return None
+        matvec = K.dot
+        if self.mu > 0.0:                       # D = diag |K|, as the shift loop's
+            d, mu = np.abs(K.diagonal()), self.mu
+            d[d == 0.0] = 1.0
+            matvec = lambda v: K @ v + mu * (d * v)
+        p, iterations, status = preconditioned_cg(matvec, -self.g, kept.solve, self.forcing,
+                                                  opts.krylov_max_iter)
+        self.krylov += iterations
+        if status != "converged" or not np.all(np.isfinite(p)) or not self.g @ p < 0:
+            log.debug("newton %d: CG %s after %d iterations: refactorizing", k, status,
+                      iterations)
+            return None
+        self.eta = self.forcing
+        return p
+
+    def iterate(self, K, k, direct=False):
+        """One iteration on the tangent ``K``: the step, the neutral-mode rule, the line search.
+        Returns ``"neutral-mode"`` (stop), the line search's point, or None (no descent).  An
+        unshifted inexact step whose full length the line search rejects is replaced by this
+        iteration's direct step (its neutral-mode try needs the factorization), and the solve
+        stays direct until a direct step is taken at full length; a shifted one backtracks."""
+        opts = self.opts
+        if self.inexact and not direct:
+            self.forcing = forcing_term(self.res, self.res_previous, self.eta, opts)
+            self.res_previous = self.res
+        p, self.raised, factor = self.tangent_step(K, k, direct)
+        step = np.abs(p).max() / (1.0 + np.abs(self.y).max())
+        slope = self.g @ p
+        if (k > opts.neutral_stop_after and self.mu == 0.0 and factor is not None
+                and self.res <= opts.neutral_try_above * opts.rtol_stagnation
+                and step > opts.stol and self.neutral_stop(K, factor, p, k)):
+            return "neutral-mode"
+        found = self.line_search(K, factor, p, step, slope, k,
+                                 inexact=self.inexact and factor is None and self.mu == 0.0)
+        if found is _REDO:
+            self.direct_until_full = True
+            return self.iterate(K, k, direct=True)
+        if factor is not None and found is not None and found[0] == 1.0:
+            self.direct_until_full = False
+        return found
 
     def neutral_stop(self, K, factor, p, k):
         """The neutral-mode rule: True to stop (having taken the step without the mode where it
@@ -293,14 +373,15 @@ class _Descent:
         return change <= round_off or (self.mu == 0.0 and gain <= round_off
                                        and change <= self.opts.noise_ceiling * round_off)
 
-    def line_search(self, K, factor, p, step, slope, k):
+    def line_search(self, K, factor, p, step, slope, k, inexact=False):
         """Backtrack along ``p`` (Armijo on the energy; by the residual where the energy is flat).
 
         A rejected full unshifted step is tried once without its nearly neutral mode (a wrinkle
         pattern's rotation may carry it far past where the energy is quadratic), then the step
         itself is backtracked.  Returns ``(alpha, y, energy, gradient, step, slope)`` of the
         accepted point, or None where no step descends above round-off at
-        ``r <= rtol_stagnation`` (energy stagnation); raises :class:`NewtonFailure` otherwise."""
+        ``r <= rtol_stagnation`` (energy stagnation), or ``_REDO`` where an ``inexact`` step's
+        full length is rejected; raises :class:`NewtonFailure` otherwise."""
         opts, y, energy = self.opts, self.y, self.energy
         alpha, full, dropped = 1.0, None, False
         while True:
@@ -317,6 +398,8 @@ class _Descent:
             change, round_off = abs(e_try - energy), self.flat_tol * max(1.0, abs(energy))
             flat = self.flat(change, -alpha * slope, round_off)
             if not np.isfinite(e_try):       # NaN/Inf energy: never a candidate, backtrack
+                if inexact:
+                    return _REDO
                 alpha *= 0.5
                 if alpha < opts.min_alpha:
                     raise self.fail(f"the energy is not finite along the step at iteration {k} "
@@ -332,6 +415,8 @@ class _Descent:
                 gain = opts.neutral_step_gain if dropped else 1.0
                 if np.linalg.norm(g_try) / self.ref < gain * self.res:
                     return alpha, y_try, e_try, g_try, step, slope
+            if inexact:
+                return _REDO
             alpha *= 0.5
             if alpha < opts.min_alpha:
                 if self.mu == 0.0 and self.res <= opts.rtol_stagnation:
@@ -405,20 +490,14 @@ def newton(problem, y0, *, options=None, reuse_cache=None, **fields):
     for k in range(1, opts.max_iter + 1):
         if run.res <= opts.rtol:
             break
-        K = problem.hessian(run.y)
-        p, raised, factor = run.tangent_step(K, k)
-        step = np.abs(p).max() / (1.0 + np.abs(run.y).max())
-        slope = run.g @ p
-        if (k > opts.neutral_stop_after and run.mu == 0.0 and factor is not None
-                and run.res <= opts.neutral_try_above * opts.rtol_stagnation
-                and step > opts.stol and run.neutral_stop(K, factor, p, k)):
+        # (the step's factor is not kept into the next iteration, but by inexact's own solver:
+        # with a raised shift's rejected tries, three factors alive at once overflow the
+        # shared analysis' two slots -- a new analysis)
+        found = run.iterate(problem.hessian(run.y), k)
+        if found == "neutral-mode":
             reason = "neutral-mode"
             break
-        found = run.line_search(K, factor, p, step, slope, k)
-        # the factor is not kept into the next iteration: with the rejected tries of a raised
-        # shift, three factors alive at once overflow the analysis' two slots (a new analysis)
-        factor = None
-        reason = "no-descent" if found is None else run.accept(found, raised, k)
+        reason = "no-descent" if found is None else run.accept(found, run.raised, k)
         if reason is not None:
             break
     else:
@@ -428,10 +507,10 @@ def newton(problem, y0, *, options=None, reuse_cache=None, **fields):
     if reason not in (None, "neutral-mode", "step-stagnation") and not run.res <= opts.rtol:
         log.info("newton: stopped at residual %.2e (rtol %g): the energy is stationary to its "
                  "round-off along the damped step", run.res, opts.rtol)
-    log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps", run.factorizations,
-              run.reused)
+    log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps, %d CG iterations",
+              run.factorizations, run.reused, run.krylov)
     return NewtonResult(state=run.y, iterations=len(run.history) - 1, residual=run.res,
                         energy=run.energy, history=run.history,
-                        factorizations=run.factorizations,
+                        factorizations=run.factorizations, krylov=run.krylov,
                         stop_reason="converged" if reason is None or run.res <= opts.rtol
                         else reason)
