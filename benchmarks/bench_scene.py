@@ -5,10 +5,13 @@ wrinkling onset) ``--repeat`` times in fresh subprocesses (so MKL's thread count
 start clean), interleaving the variants -- MKL thread counts (``--threads 1 2``) and scene
 overrides (``--set solver.initial_step=0.5``) -- so that every variant sees the same machine
 state.  Prints the medians per variant (total, pressurize, onset bisection, indentation, Newton
-iterations, factorizations, seconds per factorization) and writes JSON to
-``benchmarks/results/scene_<name>.json``.
+iterations, factorizations, Krylov iterations, seconds per factorization) and writes JSON to
+``benchmarks/results/scene_<name>.json``.  With overrides, the first repeat's runs are also
+compared side by side: the onset (``delta_c``, ``m_c``), the forces at the saved depths, the
+wrinkle counts ring by ring at the deepest depth.
 
     python benchmarks/bench_scene.py [SCENE] [--repeat 3] [--threads 2] [--set KEY=VALUE ...]
+    python benchmarks/bench_scene.py --repeat 1 --threads 1 --set 'solver.linear="inexact"'
 """
 
 from __future__ import annotations
@@ -78,12 +81,22 @@ def run_once(scene_file, threads, folder):
         rows = list(csv.DictReader(f))
     onset = summary.get("onset") or {}
     factorizations = sum(int(r.get("factorizations") or 0) for r in rows)
+    forces = {float(r["delta"]): float(r["force"]) for r in rows
+              if r.get("stage") == "indent" and str(r.get("saved")) in ("True", "1", "true")}
+    wrinkles = {}
+    if (out / "wrinkles.csv").is_file():
+        with (out / "wrinkles.csv").open(newline="") as f:
+            for r in csv.DictReader(f):
+                wrinkles.setdefault(float(r["delta"]), []).append(
+                    (float(r["rho"]), int(float(r["m"])), int(float(r["wrinkled"]))))
     timings = summary["timings"]
     return dict(wall_s=wall, total_s=timings["total_s"], pressurize_s=timings["pressurize_s"],
                 indent_s=timings["indent_s"], onset_s=onset.get("wall_s"),
                 delta_c=onset.get("delta_c"), m_c=onset.get("m_c"), steps=len(rows),
                 newton=sum(int(r["newton_iterations"]) for r in rows),
                 factorizations=factorizations,
+                krylov=sum(int(r.get("krylov") or 0) for r in rows), forces=forces,
+                wrinkles={str(d): w for d, w in wrinkles.items()},
                 s_per_factorization=timings["total_s"] / max(factorizations, 1),
                 dofs=summary["mesh"]["dofs"], triangles=summary["mesh"]["triangles"])
 
@@ -123,10 +136,10 @@ def main():
                 r = run_once(files[name], threads, Path(tmp) / f"v{k}")
                 results.setdefault(name, []).append(r)
                 print(f"  run {rep + 1}/{args.repeat} {name}: {r['total_s']:.1f} s, "
-                      f"{r['factorizations']} factorizations, {r['newton']} Newton iterations",
-                      flush=True)
+                      f"{r['factorizations']} factorizations, {r['newton']} Newton iterations, "
+                      f"{r['krylov']} Krylov iterations", flush=True)
     keys = ("total_s", "pressurize_s", "onset_s", "indent_s", "newton", "factorizations",
-            "s_per_factorization")
+            "krylov", "s_per_factorization")
     print(f"\n{'variant':<40}" + "".join(f"{k:>20}" for k in keys))
     out = dict(machine=dict(machine, load_average_end=os.getloadavg()), scene=args.scene,
                repeat=args.repeat, variants={})
@@ -139,8 +152,40 @@ def main():
     first = next(iter(results.values()))[0]
     print(f"{first['triangles']} triangles, {first['dofs']} dofs; onset delta_c = "
           f"{first['delta_c']}, m_c = {first['m_c']}")
+    if args.overrides:
+        out["comparison"] = side_by_side(results)
     name = Path(args.scene).stem if Path(args.scene).is_file() else args.scene
     write_result(f"scene_{name}", out)
+
+
+def side_by_side(results):
+    """The first run of the baseline against the first of each override variant, per thread
+    count: ``delta_c`` and ``m_c`` of both, the largest relative force difference over the
+    saved depths, and whether the wrinkle counts agree ring by ring at the deepest depth."""
+    names = list(results)
+    comparison = {}
+    for base, other in zip(names[::2], names[1::2]):
+        a, b = results[base][0], results[other][0]
+        shared = sorted(set(a["forces"]) & set(b["forces"]))
+        force = max((abs(a["forces"][d] - b["forces"][d]) / max(abs(a["forces"][d]), 1e-300)
+                     for d in shared), default=None)
+        deepest = max(a["wrinkles"], key=float, default=None)
+        rings_a, rings_b = a["wrinkles"].get(deepest), b["wrinkles"].get(deepest)
+        same = rings_a is not None and rings_b is not None and len(rings_a) == len(rings_b) \
+            and all(ra[1:] == rb[1:] for ra, rb in zip(rings_a, rings_b))
+        wrinkled = [sorted({m for _, m, w in rings if w})
+                    for rings in (rings_a or [], rings_b or [])]
+        comparison[other] = dict(
+            delta_c=(a["delta_c"], b["delta_c"]), m_c=(a["m_c"], b["m_c"]),
+            delta_c_difference=None if a["delta_c"] is None or b["delta_c"] is None
+            else abs(a["delta_c"] - b["delta_c"]),
+            max_relative_force_difference=force, force_depths=shared,
+            wrinkles_depth=deepest, same_wrinkle_counts=same,
+            wrinkled_m=wrinkled, rings=len(rings_a or []))
+        print(f"\n{base} vs {other}:")
+        for key, value in comparison[other].items():
+            print(f"  {key}: {value}")
+    return comparison
 
 
 if __name__ == "__main__":
