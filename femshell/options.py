@@ -107,6 +107,9 @@ class NewtonOptions:
     forcing_alpha: float = 2.0
     # inexact: CG iterations past which the factor counts as aged and is refactorized
     krylov_max_iter: int = 15
+    # inexact: the kept factorizations in "double" or "single" precision (PARDISO's iparm(28);
+    # the Krylov solve stays in double, the stability check's inertia is never single)
+    factor_precision: str = "double"
 
     def __post_init__(self):
         own = "NewtonOptions"
@@ -139,6 +142,8 @@ class NewtonOptions:
                  "in (1, 2]")
         _require(isinstance(self.krylov_max_iter, int) and self.krylov_max_iter >= 1, own,
                  "krylov_max_iter", self.krylov_max_iter, "an integer >= 1")
+        _require(self.factor_precision in ("double", "single"), own, "factor_precision",
+                 self.factor_precision, "'double' or 'single'")
 
     @property
     def energy_round_off(self) -> float:

@@ -82,7 +82,8 @@ def _newton_options(scene: Scene) -> dict:
                    rtol_stagnation=solver.rtol_stagnation)
     if solver.linear != "direct":
         options.update(linear=solver.linear, forcing_max=solver.forcing_max,
-                       krylov_max_iter=solver.krylov_max_iter)
+                       krylov_max_iter=solver.krylov_max_iter,
+                       factor_precision=solver.factor_precision)
     return options
 
 

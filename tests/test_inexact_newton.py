@@ -34,13 +34,13 @@ def small_cap():
     return scene, model, constraints
 
 
-def _path(scene, model, constraints, linear):
+def _path(scene, model, constraints, linear, **extra):
     """Pressurize in one step and indent to delta = 0.5, 1 (damped Newton only): the states,
     the saved steps' records, and the factorizations and CG iterations spent."""
     from femshell.solve.path import indent, pressurize
 
     release_preconditioners()
-    options = dict(rtol=1e-9, max_iter=100, linear=linear)
+    options = dict(rtol=1e-9, max_iter=100, linear=linear, **extra)
     f0, k0 = factorization_count(), krylov_count()
     x_p = pressurize(model, constraints, pressure_steps=1, **options).state
     saved = indent(model, constraints, x_p, [0.5, 1.0], kind="flat",
@@ -49,12 +49,14 @@ def _path(scene, model, constraints, linear):
     return x_p, saved, factorization_count() - f0, krylov_count() - k0
 
 
-def test_inexact_path_reaches_the_direct_equilibria(small_cap):
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_inexact_path_reaches_the_direct_equilibria(small_cap, precision):
     """The same pressurized and indented states (to 1e-8 relative; both solves stop at the
     scaled residual 1e-9), forces to 1e-6 and energies to 1e-9 relative, with fewer
-    factorizations: measured 16 direct against 4 inexact (and ~80 CG iterations)."""
+    factorizations: measured 16 direct against 4 inexact (and ~80 CG iterations), the kept
+    factors in double or in single precision."""
     x_d, saved_d, fact_d, krylov_d = _path(*small_cap, "direct")
-    x_i, saved_i, fact_i, krylov_i = _path(*small_cap, "inexact")
+    x_i, saved_i, fact_i, krylov_i = _path(*small_cap, "inexact", factor_precision=precision)
     assert krylov_d == 0 and krylov_i > 0
     assert fact_i <= fact_d / 2
     assert np.linalg.norm(x_i - x_d) <= 1e-8 * np.linalg.norm(x_d)
@@ -132,6 +134,7 @@ def test_forcing_term_follows_eisenstat_walker_choice_2():
     ("forcing_alpha", 2.5, "forcing_alpha = 2.5"),
     ("krylov_max_iter", 0, "krylov_max_iter = 0"),
     ("krylov_max_iter", 2.5, "krylov_max_iter = 2.5"),
+    ("factor_precision", "half", "factor_precision = 'half'"),
 ])
 def test_inexact_options_are_validated(field, value, words):
     with pytest.raises(OptionsError, match=words):
@@ -143,10 +146,42 @@ def test_scene_keys_reach_the_inexact_options():
 
     raw = {"shell": {"tau": 188.0, "cap_radius": 14.97}, "indenter": {"depths": [1.0]}}
     assert "linear" not in _newton_options(parse_scene(raw))    # direct: the options as before
-    raw["solver"] = dict(linear="inexact", forcing_max=0.05, krylov_max_iter=8)
+    raw["solver"] = dict(linear="inexact", forcing_max=0.05, krylov_max_iter=8,
+                         factor_precision="single")
     options = NewtonOptions(**_newton_options(parse_scene(raw)))
-    assert (options.linear, options.forcing_max, options.krylov_max_iter) == \
-        ("inexact", 0.05, 8)
+    assert (options.linear, options.forcing_max, options.krylov_max_iter,
+            options.factor_precision) == ("inexact", 0.05, 8, "single")
     raw["solver"] = dict(linear="cg")
     with pytest.raises(SceneError, match="linear"):
         parse_scene(raw)
+
+
+def test_single_precision_factor_keeps_the_inertia(small_cap):
+    """PARDISO in single precision (iparm(28)) on the equilibrated tangent of the pressurized
+    cap, positive definite and shifted indefinite: the double factor's inertia, less factor
+    memory (measured 2/3), solves to ~1e-4 that CG in double takes to 1e-12 in a few steps."""
+    from femshell.fem.model import EquilibriumProblem
+    from femshell.solve.linalg import SparseSolver, equilibrated
+    from femshell.solve.path import pressurize
+
+    if SparseSolver().backend != "pardiso":
+        pytest.skip("single precision is PARDISO's (iparm 28)")
+    _, model, constraints = small_cap
+    x_p = pressurize(model, constraints, pressure_steps=1, rtol=1e-9).state
+    A, _ = equilibrated(EquilibriumProblem(model, constraints).hessian(
+        constraints.restrict(x_p)))
+    b = np.random.default_rng(0).standard_normal(A.shape[0])
+    for shift in (0.0, -1e-3):
+        B = A.copy()
+        B.setdiag(A.diagonal() + shift)
+        double = SparseSolver(precision="double").factorize(B)
+        single = SparseSolver(precision="single").factorize(B)
+        assert single.inertia == double.inertia
+        assert single.info["factorization_memory_kb"] < double.info["factorization_memory_kb"]
+        residual = np.linalg.norm(B @ single.solve(b) - b) / np.linalg.norm(b)
+        assert 1e-12 < residual < 1e-2
+        if shift == 0.0:
+            _, iterations, status = preconditioned_cg(B.dot, b, single.solve, 1e-12, 20)
+            assert status == "converged" and iterations <= 8
+    with pytest.raises(ValueError, match="precision"):
+        SparseSolver(precision="half")

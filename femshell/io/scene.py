@@ -151,6 +151,7 @@ class SolverSpec:
     linear: str = "direct"
     forcing_max: float = 1e-2
     krylov_max_iter: int = 15
+    factor_precision: str = "double"
 
 
 @dataclass(frozen=True)
@@ -318,6 +319,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                            "residual", lo=1e-10, hi=0.5),
         "krylov_max_iter": Key("int", "-", 15, "[1, 1000]", "linear = inexact: CG iterations "
                                "past which the kept factorization is refactorized", lo=1, hi=1000),
+        "factor_precision": Key("str", "-", "double", "double | single", "linear = inexact: "
+                                "the kept (preconditioner) factorizations in double or single "
+                                "precision (PARDISO's iparm(28); SuperLU: double); the Krylov "
+                                "solve stays in double", choices=("double", "single")),
     },
     "outputs": {
         "stability": Key("bool", "-", False, "true | false", "stability check at every step"),

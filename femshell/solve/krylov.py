@@ -38,8 +38,8 @@ class Preconditioner:
     :class:`~femshell.solve.linalg.SparseSolver` (two slots: the kept factor and a rejected
     shift's try, so a run's other factorizations never share its PARDISO slots)."""
 
-    def __init__(self, n):
-        self.solver = SparseSolver(symmetric=True, max_factors=2)
+    def __init__(self, n, precision="double"):
+        self.solver = SparseSolver(symmetric=True, max_factors=2, precision=precision)
         self.n = n
         self.factor = None          # (factor of S A S, s), or None
 
@@ -58,15 +58,17 @@ class Preconditioner:
         return s * factor.solve(s * v)
 
 
-def preconditioner(n, model=None) -> Preconditioner:
-    """The process's :class:`Preconditioner` for ``n`` free dofs of ``model``: shared across
-    the Newton solves (iterations and steps) of one problem; a new problem releases the last's
-    (its factor is the memory of one factorization)."""
-    key = (int(n), id(model))
+def preconditioner(n, model=None, precision="double") -> Preconditioner:
+    """The process's :class:`Preconditioner` for ``n`` free dofs of ``model``, its factors in
+    ``precision`` (``"single"``: PARDISO's iparm(28), about 2/3 of the time and memory of a
+    double factorization, same inertia; SuperLU ignores it): shared across the Newton solves
+    (iterations and steps) of one problem; a new problem releases the last's (its factor is
+    the memory of one factorization)."""
+    key = (int(n), id(model), precision)
     kept = _KEPT.get(key)
     if kept is None:
         release_preconditioners()
-        kept = _KEPT[key] = Preconditioner(int(n))
+        kept = _KEPT[key] = Preconditioner(int(n), precision)
     return kept
 
 

@@ -26,7 +26,10 @@ Backends
     a factorization is the numerical phase 22 only.  Up to ``max_factors`` factors share one
     analysis (PARDISO's ``maxfct`` / ``mnum``); each :class:`Factor` owns its slot, so live
     factors never overwrite each other.  General matrices (``symmetric=False``): ``mtype=11``
-    with scaling and matching.
+    with scaling and matching.  ``SparseSolver(precision="single")`` factorizes and solves in
+    single precision (``iparm(28) = 1``, the values and right-hand sides cast to float32): about
+    2/3 of the time and factor memory, the same inertia, solves to ~1e-4 -- for preconditioners
+    only (the inexact Newton's), never for a stability check.
 ``"superlu"``
     :func:`scipy.sparse.linalg.splu`, always available.  Symmetric matrices are scaled to unit
     diagonal (``S A S``, ``S = |diag A|^(-1/2)``) and factorized in SuperLU's symmetric mode
@@ -509,21 +512,27 @@ SINGULAR_RESIDUAL = 1e-6
 """A factor whose solution of ``A x = b`` (random ``b``) leaves a relative residual above this is
 taken as the factor of a singular matrix."""
 
+SINGLE_SINGULAR_RESIDUAL = 1e-2
+"""The same for a single-precision PARDISO factor (``precision="single"``), whose solves leave
+~1e-4 on the equilibrated tangent of the default cap."""
 
-def _raise_if_singular(solve, A, backend, reason):
+
+def _raise_if_singular(solve, A, backend, reason, threshold=SINGULAR_RESIDUAL):
     """Raise :class:`SingularMatrixError` if ``solve`` cannot reproduce a random right-hand side.
 
     A tiny or perturbed pivot does not by itself mean that ``A`` is singular (PARDISO perturbs
     pivots of nonsingular saddle-point matrices too, and recovers by iterative refinement); a
-    singular ``A`` shows as a solution whose residual cannot be reduced.
+    singular ``A`` shows as a solution whose residual cannot be reduced.  ``threshold``:
+    :data:`SINGULAR_RESIDUAL`, or :data:`SINGLE_SINGULAR_RESIDUAL` for a single-precision
+    factor.
 
     """
     n = A.shape[0]
     residual = _test_residual(solve, A)
-    if not residual <= SINGULAR_RESIDUAL:
+    if not residual <= threshold:
         raise SingularMatrixError(
             f"{backend}: the {n}x{n} matrix is singular to working precision ({reason}; the "
-            f"relative residual of a test solve is {residual:.1e} > {SINGULAR_RESIDUAL:.0e}). "
+            f"relative residual of a test solve is {residual:.1e} > {threshold:.0e}). "
             "Check the boundary conditions (a rigid-body or otherwise unconstrained mode)."
         )
 
@@ -580,7 +589,7 @@ def _pardiso_call(self, phase, maxfct, mnum, n, data, ia, ja, b, x):
     """Call ``pardiso`` with every argument given; return PARDISO's error code."""
     c_int = ctypes.c_int32
     int_p = ctypes.POINTER(c_int)
-    dbl_p = ctypes.POINTER(ctypes.c_double)
+    dbl_p = ctypes.POINTER(ctypes.c_float if data.dtype == np.float32 else ctypes.c_double)
     error = c_int(0)
     nrhs = 1 if b.ndim == 1 else b.shape[1]
     self._mkl_pardiso(
@@ -679,11 +688,15 @@ class _PardisoHandle:
             )
         return cls._cls
 
-    def __init__(self, U, symmetric, maxfct):
+    def __init__(self, U, symmetric, maxfct, single=False):
         self.solver = self._solver_class()(mtype=-2 if symmetric else 11)
         iparm = {**_IPARM, **(_IPARM_SYMMETRIC if symmetric else _IPARM_GENERAL)}
         for i, value in iparm.items():
             self.solver.iparm[i - 1] = value
+        self.single = bool(single)
+        self.dtype = np.float32 if single else np.float64
+        if single:
+            self.solver.iparm[27] = 1          # iparm(28): single-precision factor and solves
         self.symmetric = symmetric
         self.maxfct = maxfct
         self.n = U.shape[0]
@@ -694,7 +707,8 @@ class _PardisoHandle:
         self._ja = (U.indices + 1).astype(np.int32)
         self.free_slots = list(range(maxfct, 0, -1))
         self.analysed = True  # from here on, __del__ releases PARDISO's memory
-        self._call(11, 1, U.data, np.zeros((self.n, 1)), "analysis")
+        self._call(11, 1, U.data.astype(self.dtype), np.zeros((self.n, 1), self.dtype),
+                   "analysis")
         iparm = self.solver.iparm
         self.info = {
             "peak_memory_analysis_kb": int(iparm[14]),
@@ -772,8 +786,9 @@ class PardisoFactor(Factor):
         if not handle.free_slots:
             raise RuntimeError("no free PARDISO slot")  # SparseSolver opens a new handle first
         mnum = handle.free_slots.pop()
+        data = data.astype(handle.dtype, copy=False)
         try:
-            handle._call(22, mnum, data, np.zeros((handle.n, 1)), "factorization")
+            handle._call(22, mnum, data, np.zeros((handle.n, 1), handle.dtype), "factorization")
         except Exception:
             handle.release(mnum)
             raise
@@ -798,14 +813,16 @@ class PardisoFactor(Factor):
         if info["perturbed_pivots"]:
             k = info["perturbed_pivots"]
             try:
-                _raise_if_singular(self._solve, self._matrix(), "PARDISO", f"{k} perturbed pivots")
+                _raise_if_singular(self._solve, self._matrix(), "PARDISO", f"{k} perturbed pivots",
+                                   SINGLE_SINGULAR_RESIDUAL if handle.single
+                                   else SINGULAR_RESIDUAL)
             except SingularMatrixError:
                 self.free()
                 raise
 
     def _matrix(self):
         h = self._handle
-        U = sp.csr_matrix((self._data, h.indices, h.indptr), shape=self.shape)
+        U = sp.csr_matrix((self._data.astype(np.float64), h.indices, h.indptr), shape=self.shape)
         if not self.symmetric:
             return U
         return U + sp.triu(U, k=1).T
@@ -819,9 +836,9 @@ class PardisoFactor(Factor):
 
     def _solve(self, b):
         h = self._handle
-        b = np.asfortranarray(b)
+        b = np.asfortranarray(b, dtype=h.dtype)
         x = h._call(33, self._mnum, self._data, b, "solve")
-        return np.ascontiguousarray(x)
+        return np.ascontiguousarray(x, dtype=np.float64)
 
 
 # --------------------------------------------------------------------------- public API
@@ -851,6 +868,9 @@ class SparseSolver:
         Check ``symmetric=True`` matrices with two random matrix-vector products (default
         ``True``; costs far less than the factorization) and raise :class:`ValueError` if the
         relative asymmetry exceeds ``1e-10``.
+    precision : str, optional
+        ``"double"`` (default) or ``"single"`` (PARDISO only: ``iparm(28)``; SuperLU ignores
+        it).
 
     Attributes
     ----------
@@ -867,8 +887,12 @@ class SparseSolver:
 
     """
 
-    def __init__(self, backend="auto", symmetric=True, max_factors=2, check_symmetry=True):
+    def __init__(self, backend="auto", symmetric=True, max_factors=2, check_symmetry=True,
+                 precision="double"):
         self.backend = resolve_backend(backend)
+        if precision not in ("double", "single"):
+            raise ValueError(f"precision must be 'double' or 'single', got {precision!r}.")
+        self.precision = precision
         if int(max_factors) < 1:
             raise ValueError(f"max_factors must be at least 1, got {max_factors!r}.")
         self.symmetric = bool(symmetric)
@@ -925,7 +949,8 @@ class SparseSolver:
         if not reused:
             if h is not None and h.n == U.shape[0]:
                 U = _pattern_union(U, h)  # so that matrices of either pattern fit from now on
-            h = self._handle = _PardisoHandle(U, self.symmetric, self.max_factors)
+            h = self._handle = _PardisoHandle(U, self.symmetric, self.max_factors,
+                                              single=self.precision == "single")
             data = U.data
             self.analyses += 1
         analysed = time.perf_counter()
