@@ -12,11 +12,19 @@ wrinkle counts ring by ring at the deepest depth.
 
     python benchmarks/bench_scene.py [SCENE] [--repeat 3] [--threads 2] [--set KEY=VALUE ...]
     python benchmarks/bench_scene.py --repeat 1 --threads 1 --set 'solver.linear="inexact"'
+    python benchmarks/bench_scene.py --repeat 1 --threads 1 --parallel \
+        --variant 'solver.linear="inexact"' \
+        --variant 'solver.linear="inexact" solver.factor_precision="single"'
+
+``--variant`` (repeatable) adds one variant per group of space-separated overrides;
+``--parallel`` runs a repeat's variants at the same time (a shared machine: the same load for
+each, at the price of sharing the cores between them).
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import csv
 import json
 import os
@@ -111,6 +119,11 @@ def main():
     ap.add_argument("--set", dest="overrides", action="append", default=[],
                     metavar="KEY=VALUE", help="scene override for a second variant, e.g. "
                     "solver.initial_step=0.5 (repeatable; all overrides form one variant)")
+    ap.add_argument("--variant", dest="variants", action="append", default=[],
+                    metavar="'KEY=VALUE ...'", help="one more variant: space-separated "
+                    "overrides (repeatable)")
+    ap.add_argument("--parallel", action="store_true",
+                    help="run a repeat's variants at the same time")
     args = ap.parse_args()
     if args.repeat < 1:
         raise SystemExit(f"--repeat {args.repeat}: must be >= 1")
@@ -120,11 +133,11 @@ def main():
     results = {}
     with tempfile.TemporaryDirectory(prefix="femshell-bench-") as tmp:
         variants = []
+        groups = ([args.overrides] if args.overrides else []) + [v.split() for v in args.variants]
         for threads in args.threads:
             variants.append((f"{threads} thread(s)", threads, []))
-            if args.overrides:
-                variants.append((f"{threads} thread(s), " + ", ".join(args.overrides), threads,
-                                 args.overrides))
+            for group in groups:
+                variants.append((f"{threads} thread(s), " + ", ".join(group), threads, group))
         files = {}
         for k, (name, threads, overrides) in enumerate(variants):
             folder = Path(tmp) / f"v{k}"
@@ -132,12 +145,16 @@ def main():
             files[name] = _scene_file(args.scene, overrides, folder)
         print(f"scene {args.scene}; machine {machine}", flush=True)
         for rep in range(args.repeat):                      # interleaved variants
-            for k, (name, threads, _) in enumerate(variants):
-                r = run_once(files[name], threads, Path(tmp) / f"v{k}")
-                results.setdefault(name, []).append(r)
-                print(f"  run {rep + 1}/{args.repeat} {name}: {r['total_s']:.1f} s, "
-                      f"{r['factorizations']} factorizations, {r['newton']} Newton iterations, "
-                      f"{r['krylov']} Krylov iterations", flush=True)
+            with concurrent.futures.ThreadPoolExecutor(len(variants) if args.parallel else 1) \
+                    as pool:
+                runs = [pool.submit(run_once, files[name], threads, Path(tmp) / f"v{k}")
+                        for k, (name, threads, _) in enumerate(variants)]
+                for (name, _, _), run in zip(variants, runs):
+                    r = run.result()
+                    results.setdefault(name, []).append(r)
+                    print(f"  run {rep + 1}/{args.repeat} {name}: {r['total_s']:.1f} s, "
+                          f"{r['factorizations']} factorizations, {r['newton']} Newton "
+                          f"iterations, {r['krylov']} Krylov iterations", flush=True)
     keys = ("total_s", "pressurize_s", "onset_s", "indent_s", "newton", "factorizations",
             "krylov", "s_per_factorization")
     print(f"\n{'variant':<40}" + "".join(f"{k:>20}" for k in keys))
@@ -152,19 +169,22 @@ def main():
     first = next(iter(results.values()))[0]
     print(f"{first['triangles']} triangles, {first['dofs']} dofs; onset delta_c = "
           f"{first['delta_c']}, m_c = {first['m_c']}")
-    if args.overrides:
-        out["comparison"] = side_by_side(results)
+    if groups:
+        out["comparison"] = side_by_side(results, len(groups) + 1)
     name = Path(args.scene).stem if Path(args.scene).is_file() else args.scene
     write_result(f"scene_{name}", out)
 
 
-def side_by_side(results):
+def side_by_side(results, per_thread_count):
     """The first run of the baseline against the first of each override variant, per thread
-    count: ``delta_c`` and ``m_c`` of both, the largest relative force difference over the
-    saved depths, and whether the wrinkle counts agree ring by ring at the deepest depth."""
+    count (``per_thread_count`` variants each, the baseline first): ``delta_c`` and ``m_c`` of
+    both, the largest relative force difference over the saved depths, and whether the wrinkle
+    counts agree ring by ring at the deepest depth."""
     names = list(results)
+    pairs = [(names[i], names[i + j]) for i in range(0, len(names), per_thread_count)
+             for j in range(1, per_thread_count)]
     comparison = {}
-    for base, other in zip(names[::2], names[1::2]):
+    for base, other in pairs:
         a, b = results[base][0], results[other][0]
         shared = sorted(set(a["forces"]) & set(b["forces"]))
         force = max((abs(a["forces"][d] - b["forces"][d]) / max(abs(a["forces"][d]), 1e-300)
