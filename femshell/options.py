@@ -108,7 +108,8 @@ class NewtonOptions:
     # inexact: CG iterations past which the factor counts as aged and is refactorized
     krylov_max_iter: int = 15
     # inexact: the kept factorizations in "double" or "single" precision (PARDISO's iparm(28);
-    # the Krylov solve stays in double, the stability check's inertia is never single)
+    # the Krylov solve stays in double, the stability check's inertia is never single); single
+    # also decides the shift loop's inertia, blind to eigenvalues below ~1e-7 (near the onset)
     factor_precision: str = "double"
 
     def __post_init__(self):
