@@ -150,6 +150,10 @@ class SolverSpec:
     step_shrink: float = 0.7
     first_attempt_max_iter: int = 40
     path: str = "quasi-static"
+    linear: str = "direct"
+    forcing_max: float = 1e-2
+    krylov_max_iter: int = 15
+    factor_precision: str = "double"
 
 
 @dataclass(frozen=True)
@@ -315,6 +319,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     "ran it (implicit, damped, the depth ramped in time; [dynamic]), each saved "
                     "depth held, relaxed and polished by Newton, its inertia counted",
                     choices=("quasi-static", "dynamic")),
+        "linear": Key("str", "-", "direct", "direct | inexact", "the Newton system: a fresh "
+                      "factorization per iteration, or CG preconditioned by the last one "
+                      "(kept across iterations and steps; refactorized where CG meets negative "
+                      "curvature or passes krylov_max_iter); the stability check's inertia is "
+                      "always a full factorization", choices=("direct", "inexact")),
+        "forcing_max": Key("float", "-", 1e-2, "[1e-10, 0.5]", "linear = inexact: the largest "
+                           "(and the first) Eisenstat-Walker forcing term, CG's relative "
+                           "residual", lo=1e-10, hi=0.5),
+        "krylov_max_iter": Key("int", "-", 15, "[1, 1000]", "linear = inexact: CG iterations "
+                               "past which the kept factorization is refactorized", lo=1, hi=1000),
+        "factor_precision": Key("str", "-", "double", "double | single", "linear = inexact: "
+                                "the kept (preconditioner) factorizations in double or single "
+                                "precision (PARDISO's iparm(28); SuperLU: double); the Krylov "
+                                "solve stays in double", choices=("double", "single")),
     },
     "outputs": {
         "stability": Key("bool", "-", False, "true | false", "stability check at every step"),
