@@ -487,20 +487,20 @@ class StepOutputs:
                 "lowest_eigenvalue": float(vals[0])}
 
     def saved_step(self, record, x, vtk=True, wrinkles=True) -> None:
-        from femshell.post.fields import point_fields, wrinkles_of_state
+        from femshell.post.fields import mps_rings, point_fields, wrinkles_of_state
 
         delta = float(record["delta"])
         out = self.scene.outputs
         if vtk and self.series is not None:
             self.series.write_step(delta, point_fields(self.model, x, out.fiber))
         if wrinkles and out.wrinkles:
-            count = wrinkles_of_state(self.model, x, delta, fiber=out.fiber,
-                                      sampling=out.sampling)
+            rings = mps_rings(self.model, x, delta, fiber=out.fiber, sampling=out.sampling)
+            count = wrinkles_of_state(self.model, x, delta, rings=rings)
             self.wrinkle_rows = [r for r in self.wrinkle_rows
                                  if abs(float(r["delta"]) - delta) > 1e-12]
             self.wrinkle_rows += count.to_rows(delta=delta)
             self._write_wrinkles()
-            self._write_spectra(x, delta)
+            self._write_spectra(x, delta, rings)
             zone = (count.inner_radius, count.outer_radius)
             log.info("wrinkles at delta %g: %d of %d rings wrinkled, zone %.3g..%.3g, m %s",
                      delta, int(count.wrinkled.sum()), count.rho.size, zone[0], zone[1],
@@ -519,14 +519,13 @@ class StepOutputs:
         self.run.write_text("wrinkles.csv", buf.getvalue())
         self._written("wrinkles.csv")
 
-    def _write_spectra(self, x, delta: float) -> None:
+    def _write_spectra(self, x, delta: float, rings) -> None:
         from femshell.io.scene import resolved_m_max
         from femshell.io.spectra import SPECTRA_FILE, state_spectra, write_spectra
 
-        out = self.scene.outputs
         self.spectra = [e for e in self.spectra if abs(float(e["delta"]) - delta) > 1e-12]
         self.spectra.append(state_spectra(self.model, x, delta, resolved_m_max(self.scene),
-                                          fiber=out.fiber, sampling=out.sampling))
+                                          rings))
         write_spectra(self.run.path / SPECTRA_FILE, self.spectra)
         self._written(SPECTRA_FILE)
 

@@ -278,3 +278,24 @@ def test_max_wave_number_rejects_unresolved_pattern():
         assert bool(result.wrinkled[0]) is expected
         if expected:
             assert result.m[0] == m
+
+
+def test_sampled_rings_count_as_the_sampler_they_came_from():
+    # the run samples the MPS once for both the count and spectra.npz: the count of the
+    # sampled rings must be the count of the sampler, ring by ring
+    from femshell.post.wrinkle_count import count_wrinkles, sample_rings
+
+    radii = np.linspace(0.5, 1.5, 7)
+
+    def field(x, y):
+        r, t = np.hypot(x, y), np.arctan2(y, x)
+        return -1.0 + np.cos(np.round(12 * r) * t)
+
+    direct = count_wrinkles(field, radii, n_theta=1024)
+    sampled = count_wrinkles(sample_rings(field, radii, 1024), radii)
+    for name in direct.columns:
+        np.testing.assert_array_equal(getattr(direct, name), getattr(sampled, name))
+    assert direct.wrinkled.sum() >= 5
+    assert np.all(direct.m[direct.wrinkled] == np.round(12 * radii)[direct.wrinkled])
+    with pytest.raises(ValueError, match="do not match"):
+        count_wrinkles(sample_rings(field, radii, 1024), radii[:3])

@@ -30,27 +30,23 @@ SPECTRA_FILE = "spectra.npz"
 FIELDS = ("delta", "w_rho", "w_vertices", "w_power", "mps_rho", "mps_power")
 
 
-def state_spectra(model, x, delta: float, m_max: int, fiber: str = "mid", sampling: str = "fe",
-                  n_rings: int = 80) -> dict[str, np.ndarray]:
-    """Power per wave number ``m = 0 .. m_max`` of ``W - <W>`` and of the MPS of the state ``x``
-    (shape ``(n_dofs,)``) at depth ``delta``, on the ``n_rings`` counting rings.
+def state_spectra(model, x, delta: float, m_max: int, rings) -> dict[str, np.ndarray]:
+    """Power per wave number ``m = 0 .. m_max`` of ``W - <W>`` of the state ``x`` (shape
+    ``(n_dofs,)``) at depth ``delta`` and of its MPS ``rings`` (``(radii, values)`` of
+    :func:`femshell.post.fields.mps_rings`, the rings the count reads).
 
     Returns ``{"delta": (), "w_rho": (n_rings,), "w_vertices": (n_rings,), "w_power":
     (n_rings, m_max + 1), "mps_rho": (n_rings,), "mps_power": (n_rings, m_max + 1)}``: radii in
     l_p, power in units of the field squared (``A² / 4`` for ``A cos mθ``), the ring mean
     removed (``m = 0`` is 0), NaN beyond a mesh ring's resolution.
     """
-    from femshell.post.fields import mps_sampler, ring_samples, wrinkle_radii
-    from femshell.post.wrinkle_count import sample_rings
     from femshell.wrinkling.diagnostics import ring_spectrum
 
-    cap = float(np.max(np.linalg.norm(model.mesh.p, axis=0)))
-    radii = wrinkle_radii(delta, cap, n_rings)
+    radii, values = rings
     w_rho, w_vertices, w_power = ring_spectrum(model.mesh.p, model.nodal_deflection(x), radii,
                                                m_max)
-    n_theta = ring_samples(model.mesh)
-    rings = sample_rings(mps_sampler(model, x, fiber, sampling), radii, n_theta)
-    c = np.fft.rfft(rings - rings.mean(axis=1, keepdims=True), axis=1) / n_theta
+    n_theta = values.shape[1]
+    c = np.fft.rfft(values - values.mean(axis=1, keepdims=True), axis=1) / n_theta
     mps_power = np.abs(c[:, :m_max + 1]) ** 2
     return {"delta": np.float64(delta), "w_rho": w_rho, "w_vertices": w_vertices,
             "w_power": w_power, "mps_rho": radii, "mps_power": mps_power}

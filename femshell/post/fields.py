@@ -16,8 +16,8 @@ from femshell.fem.stress import (fiber_stress, minimum_principal_direction,
 from femshell.post.wrinkle_count import WrinkleCount, count_wrinkles, nearest_node_sampler
 from femshell.reference.theory import ZONE_OUTER
 
-__all__ = ["point_fields", "mps_sampler", "ring_samples", "wrinkle_radii", "wrinkles_of_state",
-           "base_state"]
+__all__ = ["point_fields", "mps_rings", "mps_sampler", "ring_samples", "wrinkle_radii",
+           "wrinkles_of_state", "base_state"]
 
 FIBERS = ("mid", "top", "bottom")
 
@@ -167,13 +167,27 @@ def wrinkle_radii(delta: float, cap_radius: float, n_rings: int = 80) -> np.ndar
     return np.linspace(0.05 * outer, outer, n_rings)
 
 
-def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str = "fe",
-                      n_rings: int = 80, n_theta: int | None = None) -> WrinkleCount:
-    """Count wrinkles ring by ring on the MPS of the state ``x`` at depth ``delta``."""
+def mps_rings(model, x, delta: float, fiber: str = "mid", sampling: str = "fe",
+              n_rings: int = 80, n_theta: int | None = None):
+    """The MPS of the state ``x`` sampled on the counting rings of depth ``delta``:
+    ``(radii, values)``, shapes ``(n_rings,)`` (l_p, :func:`wrinkle_radii`) and
+    ``(n_rings, n_theta)`` (default :func:`ring_samples`), as the count and the spectra read it."""
+    from femshell.post.wrinkle_count import sample_rings
+
     cap = float(np.max(np.linalg.norm(model.mesh.p, axis=0)))
     radii = wrinkle_radii(delta, cap, n_rings)
     if n_theta is None:
         n_theta = ring_samples(model.mesh)
+    return radii, sample_rings(mps_sampler(model, x, fiber, sampling), radii, n_theta)
+
+
+def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str = "fe",
+                      n_rings: int = 80, n_theta: int | None = None,
+                      rings=None) -> WrinkleCount:
+    """Count wrinkles ring by ring on the MPS of the state ``x`` at depth ``delta``; ``rings``:
+    its :func:`mps_rings` when the caller has sampled them already."""
+    radii, values = rings if rings is not None else mps_rings(model, x, delta, fiber, sampling,
+                                                              n_rings, n_theta)
     from femshell.fem.mesh import sectors_at
 
     # at most a quarter of the sector count -- of the coarser side where a sector doubling lies
@@ -181,8 +195,7 @@ def wrinkles_of_state(model, x, delta: float, fiber: str = "mid", sampling: str 
     # the face stresses at a quarter of the finer count, even on an unwrinkled state
     resolvable = np.array([min(sectors_at(model.mesh, r), sectors_at(model.mesh, 0.9 * r))
                            for r in radii]) // 4
-    return count_wrinkles(mps_sampler(model, x, fiber, sampling), radii, n_theta=n_theta,
-                          max_wave_number=resolvable)
+    return count_wrinkles(values, radii, max_wave_number=resolvable)
 
 
 def ring_samples(mesh) -> int:

@@ -458,12 +458,14 @@ def count_wrinkles(field, radii, n_theta=2048, lower=0.3, upper=0.3, smoothing=0
 
     Parameters
     ----------
-    field : callable or tuple
-        ``f(x, y) -> values`` or ``(points, values)`` (nearest node), see :func:`sample_rings`.
+    field : callable, tuple or ndarray
+        ``f(x, y) -> values`` or ``(points, values)`` (nearest node), see :func:`sample_rings`;
+        or the rings already sampled by :func:`sample_rings`, shape ``(n_rings, n_theta)``.
     radii : array_like
         Ring radii, units of ``l_p``, shape ``(n_rings,)``.
     n_theta : int
-        Samples per ring; resolve the largest expected ``m`` with >= 8 samples per wavelength.
+        Samples per ring; resolve the largest expected ``m`` with >= 8 samples per wavelength
+        (ignored for sampled rings).
     lower, upper, smoothing : float
         Hysteresis band and smoothing of :func:`count_troughs`.
     prominence : float
@@ -487,7 +489,13 @@ def count_wrinkles(field, radii, n_theta=2048, lower=0.3, upper=0.3, smoothing=0
         Per-ring counts; ``inner_radius``/``outer_radius`` bound the wrinkled rings.
     """
     rho = np.atleast_1d(np.asarray(radii, dtype=float))
-    signal = sample_rings(field, rho, n_theta)
+    if isinstance(field, np.ndarray) and field.ndim == 2:  # the rings already sampled
+        if field.shape[0] != rho.size:
+            raise ValueError(f"sampled rings of shape {field.shape} do not match "
+                             f"{rho.size} radii")
+        signal = field
+    else:
+        signal = sample_rings(field, rho, n_theta)
     lo, hi = np.percentile(signal, percentiles, axis=1)
     half = 0.5 * (hi - lo)
     level = signal.mean(axis=1)
