@@ -45,6 +45,9 @@ def mesh_recipe(scene: Scene):
         level=scene.mesh.level,
         punch_layer=scene.mesh.punch_layer,
         layout=scene.mesh.layout,
+        first_sectors=scene.mesh.first_sectors,
+        jitter=scene.mesh.jitter,
+        seed=scene.mesh.seed,
         # the near-threshold band is refined only where a scene asks about wrinkles
         onset_band=(scene.wrinkling.follow or scene.outputs.stability
                     or scene.outputs.wrinkles),

@@ -32,13 +32,30 @@ NT_ONSET = {"point": (3.6081, 10), "flat": (3.2047, 12)}
 CASES = [("point", "polar", 12, (3.0, 3.8)), ("flat", "polar", 14, (2.5, 3.6)),
          ("point", "graded", 8, (2.5, 3.6)), ("flat", "graded", 8, (2.5, 3.6))]
 
+#: [mesh] jitter of the "jittered" layout of the measure's test (a fraction of each ring's
+#: sector) and its seed: the polar layout with every ring vertex turned, rotation order 1
+JITTER, SEED = 0.2, 1
+
 
 def _model(kind, layout, first_sectors, delta_max):
+    jittered = layout == "jittered"
     recipe = recipe_for(CAP, 24, delta_max=delta_max, tau=TAU,
                         punch_radius=PUNCH if kind == "flat" else None,
                         elements_per_wavelength=6.0, level=-1, first_sectors=first_sectors,
-                        onset_band=True, layout=layout)
+                        onset_band=True, layout="polar" if jittered else layout,
+                        jitter=JITTER if jittered else 0.0, seed=SEED)
     return ShellModel(polar_mesh(recipe), TAU, 0.3, inplane="P1")
+
+
+def _profile_with_wrinkle(model, m, amplitude):
+    """A global state whose deflection is an axisymmetric profile (max |W| = 3) plus
+    ``amplitude`` times an ``m``-wrinkle in the band around rho = 1."""
+    x, y = model.mesh.p
+    r, theta = np.hypot(x, y), np.arctan2(y, x)
+    out = np.zeros(model.n_dofs)
+    out[vertex_deflection_dofs(model)] = (-3.0 * np.exp(-r ** 2 / 4) + amplitude
+                                          * np.exp(-((r - 1.0) / 0.4) ** 2) * np.cos(m * theta))
+    return out
 
 
 def test_the_measure_sees_a_wrinkle_locked_to_the_mesh_rotation():
@@ -65,6 +82,22 @@ def test_the_measure_sees_a_wrinkle_locked_to_the_mesh_rotation():
     assert locked_harmonic_excess(model, wrinkled, axi) == pytest.approx(
         (2e-3 - 8 * 1e-4) / 3.0 - 1e-6, rel=0.05)
     assert axisymmetry_defect(model, wrinkled, reference=axi) > 1e-4
+
+
+@pytest.mark.parametrize("m", [1, 7, 11, 20])
+def test_the_measure_sees_every_wave_number_on_a_mesh_of_order_one(m):
+    # jittered rings: no rotation maps the mesh onto itself, so the rotation average is W
+    # itself and reads 0 on any wrinkle; measured against the branch, the wrinkle of
+    # amplitude 2e-3 (on max |W| = 3) counts at its size to 5 %, the branch itself not at all.
+    # The amplitude is read of W minus its ring mean: on jittered rings the mean (3.0) would
+    # leak into every m (0.54 into m = 7 without it)
+    model = _model("flat", "jittered", 8, 3.6)
+    assert mesh_rotation(model.mesh)[0] == 1
+    axi, wrinkled = _profile_with_wrinkle(model, m, 0.0), _profile_with_wrinkle(model, m, 2e-3)
+    assert axisymmetry_defect(model, wrinkled) == 0.0
+    assert locked_harmonic_excess(model, axi, axi) < 0
+    assert locked_harmonic_excess(model, wrinkled, axi) == pytest.approx(2e-3 / 3.0 - 1e-6,
+                                                                          rel=0.05)
 
 
 @pytest.fixture(scope="module", params=CASES, ids=[f"{c[0]}-{c[1]}" for c in CASES])

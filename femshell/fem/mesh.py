@@ -68,6 +68,7 @@ __all__ = [
     "ring_sectors",
     "graded_rotation_order",
     "graded_ring_counts",
+    "ring_jitter",
     "polar_triangulation",
     "polar_mesh",
     "pole_vertex",
@@ -108,6 +109,10 @@ LAYOUTS = ("polar", "graded")
 #: Fractional turn (of one sector) from ring to ring in the graded layout: the golden ratio's
 #: fractional part, the rotation farthest from every rational one.
 GOLDEN_TURN = (math.sqrt(5.0) - 1.0) / 2.0
+
+#: Largest :attr:`PolarMeshRecipe.jitter`: a vertex turned by at most 0.2 of its sector never
+#: passes the midpoint between it and a neighbour turned the other way.
+MAX_JITTER = 0.4
 
 #: Outer edge of the far-from-threshold wrinkled zone, ``rho <= ZONE_OUTER delta^(1/2)``
 #: (:data:`femshell.reference.theory.ZONE_OUTER`, Taffetani & Vella 2017, section 5).
@@ -175,6 +180,13 @@ class PolarMeshRecipe:
         ``"polar"`` (default: the sector counts above) or ``"graded"``: the same rings, each
         with the vertex count of :func:`graded_ring_counts`, zipped (``first_sectors`` unused;
         no rotational symmetry of order ``<= m_max``).
+    jitter
+        Turn every ring vertex along its ring by ``jitter * u`` of its ring's sector, ``u``
+        uniform in ``[-1/2, 1/2]`` (seeded by ``seed``): radii, rings and triangles are kept,
+        the rotational symmetry is gone (order 1).  Default 0 (none); 0 <= jitter <= 0.4 (a
+        vertex then never passes its neighbours' midpoints).
+    seed
+        Seed of the jitter.  Default 0; integer >= 0.
     """
 
     radius: float
@@ -196,6 +208,8 @@ class PolarMeshRecipe:
     h_band: float | None = None
     band_radius: float = ONSET_BAND_RADIUS
     layout: str = "polar"
+    jitter: float = 0.0
+    seed: int = 0
 
     def __post_init__(self):
         def positive(name, upper=math.inf):
@@ -252,6 +266,11 @@ class PolarMeshRecipe:
         positive("band_radius")
         if self.layout not in LAYOUTS:
             raise ValueError(f"layout={self.layout!r} must be one of {', '.join(LAYOUTS)}")
+        if (isinstance(self.jitter, bool) or not isinstance(self.jitter, (int, float, np.number))
+                or not 0 <= self.jitter <= MAX_JITTER):
+            raise ValueError(f"jitter={self.jitter!r} must be a number in [0, {MAX_JITTER:g}] "
+                             "(a fraction of a ring's sector; 0 switches it off)")
+        integer("seed", 0, 2**63 - 1)
         if not isinstance(self.coarsen_outside, bool):
             raise ValueError(f"coarsen_outside={self.coarsen_outside!r} must be True or False")
         if self.n_sectors > MAX_SECTORS:
@@ -275,7 +294,7 @@ class PolarMeshRecipe:
 def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
                elements_per_wavelength=8.0, level=0, edge_layer=False,
                first_sectors=8, punch_layer=True, onset_band=False,
-               layout="polar") -> PolarMeshRecipe:
+               layout="polar", jitter=0.0, seed=0) -> PolarMeshRecipe:
     """Recipe for an indentation run, from the physics.
 
     Parameters
@@ -328,6 +347,9 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
     layout : str, default "polar"
         :attr:`PolarMeshRecipe.layout`: ``"graded"`` for a mesh with no rotational symmetry
         of order ``<= m_max`` for the discrete states to lock onto.
+    jitter, seed : float, int
+        :attr:`PolarMeshRecipe.jitter` and :attr:`PolarMeshRecipe.seed`: ring vertices turned
+        at random along their rings (rotation order 1).
 
     Returns
     -------
@@ -378,6 +400,8 @@ def recipe_for(radius, m_max, delta_max=5.0, tau=188.0, punch_radius=None,
         # with 4, on fewer triangles
         max_radial_aspect=2.0 if banded else 4.0,
         layout=layout,
+        jitter=float(jitter),
+        seed=int(seed),
     )
 
 
@@ -539,6 +563,17 @@ def graded_ring_counts(recipe: PolarMeshRecipe, radii: np.ndarray) -> np.ndarray
     return g * np.maximum(1, np.round(n / g)).astype(np.int64)
 
 
+def ring_jitter(recipe: PolarMeshRecipe, n_ring_vertices: int) -> np.ndarray:
+    """Turn of each ring vertex, in units of its ring's sector: ``jitter * u``, ``u`` uniform in
+    ``[-1/2, 1/2]`` from ``seed``, shape ``(n_ring_vertices,)`` (zeros without jitter, so the
+    unjittered mesh is bit for bit the same).  Why: a mesh of rotation order 1 leaves no wave
+    number for the discrete states to lock onto, keeping every ring and radius."""
+    if recipe.jitter == 0:
+        return np.zeros(n_ring_vertices)
+    rng = np.random.default_rng(recipe.seed)
+    return recipe.jitter * (rng.random(n_ring_vertices) - 0.5)
+
+
 def _graded_triangulation(recipe: PolarMeshRecipe):
     """Vertices and counterclockwise triangles of the graded layout (see the module docstring)."""
     from femshell.fem.zipper import zipper_annulus
@@ -549,7 +584,8 @@ def _graded_triangulation(recipe: PolarMeshRecipe):
     ring_of = np.repeat(np.arange(counts.size), counts)
     index_in_ring = np.arange(ring_of.size) - (starts[ring_of] - 1)
     turn = np.mod(np.arange(counts.size) * GOLDEN_TURN, 1.0)
-    theta = 2 * np.pi * (index_in_ring + turn[ring_of]) / counts[ring_of]
+    theta = 2 * np.pi * (index_in_ring + turn[ring_of] + ring_jitter(recipe, ring_of.size)) \
+        / counts[ring_of]
     rho = radii[1:][ring_of]
     p = np.hstack([np.zeros((2, 1)), np.vstack([rho * np.cos(theta), rho * np.sin(theta)])])
     first = np.arange(starts[0], starts[1])
@@ -602,7 +638,7 @@ def polar_triangulation(recipe: PolarMeshRecipe):
     # vertices, vectorized over all rings at once
     ring_of = np.repeat(np.arange(counts.size), counts)
     index_in_ring = np.arange(ring_of.size) - (starts[ring_of] - 1)
-    theta = 2 * np.pi * index_in_ring / counts[ring_of]
+    theta = 2 * np.pi * (index_in_ring + ring_jitter(recipe, ring_of.size)) / counts[ring_of]
     rho = radii[1:][ring_of]
     p = np.hstack([np.zeros((2, 1)), np.vstack([rho * np.cos(theta), rho * np.sin(theta)])])
     # |p| = rho on every ring to rounding (~1e-16 relative), so fixed radii stay exact
@@ -726,6 +762,8 @@ def mesh_file_name(recipe: PolarMeshRecipe) -> str:
     fields = dataclasses.asdict(recipe)
     if fields["layout"] == "polar":
         del fields["layout"]  # the default layout keeps the names of the meshes cached before it
+    if fields["jitter"] == 0:
+        del fields["jitter"], fields["seed"]   # likewise for meshes without jitter
     key = json.dumps({"version": MESH_FORMAT_VERSION, **fields}, sort_keys=True,
                      default=lambda value: value.item())  # numpy scalars
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]

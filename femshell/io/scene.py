@@ -129,6 +129,9 @@ class MeshSpec:
     level: int = 0
     punch_layer: bool = True
     layout: str = "polar"
+    first_sectors: int = 8
+    jitter: float = 0.0
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -276,6 +279,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       "outward, rotation order 8: the discrete states carry m = 8, 16, ...) or "
                       "graded (following the radius in multiples of a prime above m_max, zipped: "
                       "no harmonic m <= m_max)", choices=("polar", "graded")),
+        "first_sectors": Key("int", "-", 8, "even, [4, 64]", "layout = polar: vertices on the "
+                             "first ring around the pole, so every ring has first_sectors 2^k "
+                             "(the mesh's rotation order; e.g. 22 or 26 for orders 11, 13)",
+                             lo=4, hi=64),
+        "jitter": Key("float", "-", 0.0, "[0, 0.4]", "turn every ring vertex along its ring by a "
+                      "seeded uniform fraction in [-jitter/2, jitter/2] of its sector: same "
+                      "rings and triangles, rotation order 1 (0: off)", lo=0, hi=0.4),
+        "seed": Key("int", "-", 0, "[0, 2^31)", "seed of the jitter", lo=0, hi=2**31 - 1),
     },
     "solver": {
         "tol": Key("float", "-", 1e-9, "[1e-14, 1e-3]", "Newton tolerance on the scaled residual "
@@ -568,6 +579,9 @@ def parse_scene(raw: dict, source: str | None = None) -> Scene:
     shell = _parse_shell(_section(raw, "shell"))
     indenter = _parse_indenter(raw, shell)
     mesh = MeshSpec(**_with_defaults("mesh", _section(raw, "mesh")))
+    if mesh.first_sectors % 2:
+        raise SceneError(f"[mesh] first_sectors = {mesh.first_sectors} must be even (the "
+                         "diagonals alternate from sector to sector): e.g. 22 or 26")
     solver = _parse_solver(raw)
     outputs = Outputs(**_with_defaults("outputs", _section(raw, "outputs")))
     wrinkling = Wrinkling(**_with_defaults("wrinkling", _section(raw, "wrinkling")))

@@ -171,7 +171,9 @@ def _mesh_rings(model):
 def locked_harmonics(model, x, wave_numbers):
     r"""Amplitudes ``2 |c_m|`` of the deflection of ``x`` on each ring of the mesh, for the
     given wave numbers: ``c_m = (1/N) Σ_j W_j e^{-i m θ_j}`` over the ``N`` vertices of a ring
-    (an exact discrete Fourier coefficient: every layout's rings are equally spaced).
+    (an exact discrete Fourier coefficient on equally spaced rings), taken of ``W`` minus its
+    ring mean.  Why the mean goes first: on a ring whose vertices are not equally spaced
+    (``[mesh] jitter``) the large ``m = 0`` part would leak into every ``m``.
 
     Returns
     -------
@@ -180,6 +182,7 @@ def locked_harmonics(model, x, wave_numbers):
     """
     ring, theta, counts = _mesh_rings(model)
     w = model.nodal_deflection(x)
+    w = w - (np.bincount(ring, w, counts.size) / counts)[ring]
     m = np.asarray(wave_numbers, dtype=float)
     phase = np.outer(theta, m)
     amp = np.zeros((counts.size, m.size))
@@ -193,7 +196,11 @@ def locked_harmonics(model, x, wave_numbers):
 def locked_harmonic_excess(model, x, reference, imprint_factor=8.0, imprint_floor=1e-6,
                            order=None):
     r"""How far ``x`` has left the discrete axisymmetric branch in the wave numbers the mesh's
-    rotation average cannot see, ``m = n, 2n, ...`` (as far as the rings resolve them).
+    rotation average cannot see, ``m = n, 2n, ...`` (as far as the rings resolve them); on a
+    mesh of order ``n = 1`` (jittered, or graded with a prime past :func:`mesh_rotation`'s
+    search) that average is ``W`` itself and sees nothing, so every ``1 <= m <= N_max / 4``
+    counts (``N_max`` the largest ring's vertex count: four vertices per wavelength, as the
+    wrinkle counter asks).
 
     Rule: ``max over locked m of (A_m(x) - imprint_factor · A_m(reference)) / max |W(x)|
     - imprint_floor``, ``A_m`` the largest ring amplitude of :func:`locked_harmonics` over the
@@ -221,12 +228,12 @@ def locked_harmonic_excess(model, x, reference, imprint_factor=8.0, imprint_floo
     Returns
     -------
     float
-        Positive where a locked wrinkle grew; 0 where the rings resolve no ``m = 0 mod n`` (or
-        ``n = 1``).
+        Positive where a locked wrinkle grew; 0 where the rings resolve no ``m = 0 mod n``.
     """
     n = _rotation(model)[0] if order is None else int(order)
     _, _, counts = _mesh_rings(model)
-    locked = np.arange(n, counts.max() // 2 + 1, n) if n > 1 else np.zeros(0)
+    locked = (np.arange(n, counts.max() // 2 + 1, n) if n > 1
+              else np.arange(1, counts.max() // 4 + 1))
     w = model.nodal_deflection(x)
     scale = np.max(np.abs(w))
     if locked.size == 0 or scale == 0:
