@@ -357,3 +357,74 @@ def test_superlu_falls_back_to_partial_pivoting_when_unstable(monkeypatch):
     assert F.info["pivoting"] == "partial" and F.inertia is None
     assert relative_error(F.solve(b), spla.spsolve(A.tocsc(), b)) < 1e-9
 
+
+
+def pardiso_input(F):
+    """The upper triangle a PARDISO factor was handed, as CSR (its handle's pattern)."""
+    F = getattr(F, "factor", F)                       # an EquilibratedFactor's own factor
+    h = F._handle
+    return sp.csr_matrix((F._data, h.indices, h.indptr), shape=F.shape)
+
+
+def straightforward_upper(A, shift=0.0):
+    """``triu(S ((A + A^T) / 2) S + shift I)``, ``S = |diag A|^-1/2`` (1 where 0), by scipy."""
+    d = np.abs(A.diagonal())
+    S = sp.diags(1.0 / np.sqrt(np.where(d == 0.0, 1.0, d)))
+    B = S @ (0.5 * (A + A.T)) @ S + shift * sp.eye(A.shape[0])
+    return sp.triu(B).tocsr()
+
+
+def lopsided(A, seed):
+    """``A`` plus entries stored on one side of the diagonal only, tiny enough to keep it
+    symmetric to 1e-10 (a mirror missing: scipy dropped an exact zero on the other side)."""
+    rng = np.random.default_rng(seed)
+    n = A.shape[0]
+    i, j = rng.integers(0, n, 20), rng.integers(0, n, 20)
+    keep = i != j
+    extra = sp.csr_matrix((1e-14 * rng.uniform(1, 2, keep.sum()), (i[keep], j[keep])), (n, n))
+    return (A + extra).tocsr()
+
+
+@needs_pardiso
+@pytest.mark.parametrize("shift", [0.0, 0.3])
+def test_fused_gather_is_the_straightforward_scaled_upper_triangle(shift):
+    # the solver scales the pairs (A_ij, A_ji) as it gathers them; the result must be what
+    # scipy gives for triu(S ((A + A^T) / 2) S) (+ shift I, Newton's shifted step)
+    saddle = saddle_point(40, 6, 2)
+    saddle.eliminate_zeros()                          # diagonal entries missing from A
+    cases = [random_symmetric(300, 0.03, 2.0, 11), lopsided(random_symmetric(300, 0.03, 2.0, 12),
+             13), saddle, fe_shifted_laplacian(2, 30.0)]
+    for A in cases:
+        for _ in range(2):                            # the pattern built, then reused
+            F, s = SparseSolver("pardiso").factorize_equilibrated(A, shift=shift)
+            U, ref = pardiso_input(F), straightforward_upper(A, shift)
+            assert abs(U - ref).max() <= 1e-15 * abs(ref).max()
+            assert F.inertia == eig_inertia((sp.diags(s) @ A @ sp.diags(s)
+                                             + shift * sp.eye(A.shape[0])).tocsr())
+        G = factorize(A)
+        assert abs(pardiso_input(G) - straightforward_upper(A)).max() <= 1e-15 * abs(
+            straightforward_upper(A)).max()
+        B, s = linalg.equilibrated(A)                 # formed: on A's pattern, own arrays
+        assert abs(B - sp.diags(s) @ A @ sp.diags(s)).max() <= 1e-15 * abs(B).max()
+        assert B.indices is not A.indices and np.array_equal(B.indices, A.indices)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_nonsymmetric_values_on_a_cached_pattern_are_rejected(backend):
+    # the symmetry check runs on every matrix, not once per pattern
+    A = random_symmetric(200, 0.04, 2.0, 14)
+    skew = sp.triu(A, k=1) * 1e-6
+    B = (A + skew - skew.T).tocsr()                   # A's pattern, asymmetric by ~1e-6
+    assert np.array_equal(A.indices, B.indices)
+    assert np.allclose(B.diagonal(), A.diagonal())
+    solver = SparseSolver(backend)
+    solver.factorize(A)
+    solver.factorize_equilibrated(A, shift=0.1)
+    for call in (factorize, solver.factorize, solver.factorize_equilibrated):
+        with pytest.raises(ValueError, match="not symmetric.*symmetric=False"):
+            call(B)
+    tiny = (A + 1e-3 * (skew - skew.T) * 1e-8).tocsr()   # asymmetric at 1e-17: rounding
+    assert factorize(tiny, backend=backend).inertia == factorize(A, backend=backend).inertia
+    F = factorize(B, symmetric=False, backend=backend)
+    x = F.solve(np.ones(200))
+    assert relative_error(B @ x, np.ones(200)) < 1e-9

@@ -189,7 +189,10 @@ def resolve_backend(backend="auto"):
 # --------------------------------------------------------------------------- matrix checks
 
 
-def _as_square_csr(A):
+def _as_square_csr(A, sort=True):
+    """``A`` as float64 CSR (no copy if it is one); with ``sort``, its indices sorted (a copy
+    if they were not).  Unsorted indices are left to :func:`_pattern` otherwise: a match with a
+    cached pattern proves them sorted without the O(nnz) check."""
     if not sp.issparse(A):
         raise TypeError(
             f"Expected a scipy.sparse matrix, got {type(A).__name__}; "
@@ -198,80 +201,194 @@ def _as_square_csr(A):
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
         raise ValueError(f"Matrix must be square, got shape {A.shape}.")
     A = sp.csr_matrix(A, dtype=np.float64)
-    if not A.has_sorted_indices:
+    if sort and not A.has_sorted_indices:
         A = A.sorted_indices()
     return A
 
 
-def _check_symmetric(A, rtol=1e-10, seed=0):
-    """Two matrix-vector products: ``y.A x == x.A y`` for random ``x, y`` (cheap, O(nnz))."""
+SYMMETRY_RTOL = 1e-10
+"""Largest relative asymmetry accepted from a matrix factorized as symmetric."""
+
+
+def _asymmetry_error(asymmetry, rtol=SYMMETRY_RTOL):
+    """The :class:`ValueError` for a matrix whose relative asymmetry exceeds ``rtol``."""
+    return ValueError(
+        f"Matrix is not symmetric (relative asymmetry {asymmetry:.2e} > {rtol:.0e}); "
+        "pass symmetric=False to factorize a general matrix."
+    )
+
+
+def _check_symmetric(A, rtol=SYMMETRY_RTOL, seed=0):
+    """Two matrix-vector products: ``y.A x == x.A y`` for random ``x, y`` (cheap, O(nnz)).
+
+    SuperLU's path and :func:`is_positive_definite` check this way; PARDISO's path checks the
+    entry pairs it gathers anyway (:meth:`_Pattern.upper`), deterministically and cheaper.
+    """
     rng = np.random.default_rng(seed)
     x, y = rng.standard_normal((2, A.shape[0]))
     Ax, Ay = A @ x, A @ y
     scale = np.linalg.norm(y) * np.linalg.norm(Ax) + np.linalg.norm(x) * np.linalg.norm(Ay)
     gap = abs(y @ Ax - x @ Ay)
     if gap > rtol * scale:
-        raise ValueError(
-            f"Matrix is not symmetric (relative asymmetry {gap / scale:.2e} > {rtol:.0e}); "
-            "pass symmetric=False to factorize a general matrix."
-        )
+        raise _asymmetry_error(gap / scale, rtol)
 
 
-class _UpperMap:
-    """How to gather the upper triangle of ``(A + A^T) / 2`` from ``A.data`` for one CSR pattern.
+def _pairs(target, upper, lower, size):
+    """``(first, second, lone, empty)`` of :class:`_Pattern`: for each of the ``size`` upper
+    entries, the position in ``A.data`` of ``A_ij`` (an entry with ``upper``) and of ``A_ji``
+    (with ``lower``; a diagonal entry has both); one absent is replaced by the other (those
+    entries listed in ``lone``), both absent by 0 (``empty``).  ``target``: upper entry of
+    each entry of ``A``."""
+    first = np.full(size, -1, dtype=np.intp)
+    second = first.copy()
+    positions = np.arange(target.size, dtype=np.intp)
+    first[target[upper]] = positions[upper]
+    second[target[lower]] = positions[lower]
+    lone = np.flatnonzero((first < 0) != (second < 0))
+    empty = np.flatnonzero((first < 0) & (second < 0))
+    first = np.maximum(np.where(first < 0, second, first), 0)
+    return first, np.where(second < 0, first, second), lone, empty
 
-    ``U.data = bincount(target, weight * A.data)``: built once per pattern (a sort of the keys)
-    and then a single O(nnz) pass per matrix, instead of a COO round trip with a sort each time.
+
+class _Pattern:
+    """How to gather the upper triangle of ``S ((A + A^T) / 2) S`` from ``A.data``, for one
+    canonical CSR pattern: the positions ``first``, ``second`` of ``A_ij``, ``A_ji`` for every
+    upper entry ``(i, j)`` of the union of the patterns of ``A`` and ``A^T``, diagonal included.
+
+    PARDISO's symmetric modes read the upper triangle and require the diagonal in the pattern.
+    The pattern is the union of those of ``triu(A)`` and ``triu(A^T)``: assembled tangents are
+    symmetric only to rounding, and scipy drops entries that come out exactly zero on one side
+    and not the other.  Explicit zeros of ``A`` are kept, so that the pattern depends on the
+    stored pattern of ``A`` only.  Built once per pattern (a sort of the keys), so that a
+    matrix then costs a few O(nnz / 2) passes and ``S A S`` is never formed (:meth:`upper`).
+    An entry whose mirror is not stored pairs with itself (``first == second``; listed in
+    ``lone``); a diagonal entry ``A`` does not store pairs with entry 0 (listed in ``empty``)
+    and is zeroed.
     """
 
     def __init__(self, A):
-        n = A.shape[0]
-        self.n = n
-        self.indptr = A.indptr.copy()
-        self.indices = A.indices.copy()
+        n, nnz = A.shape[0], A.nnz
+        self.n, self.indptr, self.indices = n, A.indptr.copy(), A.indices.copy()
         rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))
         cols = A.indices.astype(np.int64)
         lo, hi = np.minimum(rows, cols), np.maximum(rows, cols)
-        diagonal = np.arange(n, dtype=np.int64) * (n + 1)      # every diagonal entry stored
+        diagonal = np.arange(n, dtype=np.int64) * (n + 1)         # every diagonal entry in U
         keys, inverse = np.unique(np.concatenate((lo * n + hi, diagonal)), return_inverse=True)
-        self.target = inverse[:A.nnz].astype(np.intp)
-        self.weight = np.where(rows == cols, 1.0, 0.5)
+        self.first, self.second, self.lone, self.empty = _pairs(inverse[:nnz], rows <= cols,
+                                                                 rows >= cols, keys.size)
         self.u_indices = (keys % n).astype(np.int32)
+        self.u_cols = self.u_indices.astype(np.intp)
         self.u_indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int32)
+        self.counts = np.diff(self.u_indptr)
+        self.heads = self.u_indptr[:-1].astype(np.intp)     # U's diagonal heads each row
+        self.diagonal_at = self.first[self.heads]
+        self.empty_rows = (keys[self.empty] // n).astype(np.intp)
 
     def fits(self, A):
+        """Whether ``A`` has this pattern (sizes and ``indptr`` first: the cheap rejections)."""
         return (A.shape[0] == self.n and A.indices.size == self.indices.size
                 and np.array_equal(A.indptr, self.indptr)
                 and np.array_equal(A.indices, self.indices))
 
-    def __call__(self, A):
-        data = np.bincount(self.target, weights=self.weight * A.data,
-                           minlength=self.u_indices.size)
-        return sp.csr_matrix((data, self.u_indices, self.u_indptr), shape=(self.n, self.n))
+    def diagonal(self, data):
+        """``diag A`` from ``A.data`` (0 where not stored), as ``A.diagonal()`` gives it."""
+        d = np.take(data, self.diagonal_at)
+        d[self.empty_rows] = 0.0
+        return d
+
+    def upper(self, data, scale=None, shift=0.0):
+        """``(U, norms)``: ``U`` the upper triangle of ``S ((A + A^T) / 2) S + shift I`` (CSR,
+        every diagonal entry stored; ``S = diag(scale)``, or ``I``) from ``data = A.data``;
+        ``norms = (|D|^2, |U|^2)``, ``D`` that of ``S ((A - A^T) / 2) S`` (Frobenius norms over
+        the upper pattern), for the symmetry check (:func:`_check_pairs`).
+
+        ``U_ij = h_ij A_ij + h_ij A_ji`` with ``h_ij = (s_i / 2) s_j``: bit for bit the
+        ``0.5 B_ij + 0.5 B_ji`` of ``B = S A S``, ``B_ij = A_ij (s_i s_j)``, that copying ``A``,
+        scaling it and gathering gave (halving is exact), in a few passes over the upper pairs
+        instead of the copy, the scaling and the gather over all of ``A``; scratch arrays are
+        reused (a fresh 40 MB array costs its page faults).
+        """
+        u = np.empty(self.first.size)
+        half = self._halves(scale, scratch=u)
+        u = np.take(data, self.first, out=u, mode="clip")   # (no buffering)
+        u *= half
+        mirror = np.take(data, self.second)
+        mirror *= half
+        diff = np.subtract(u, mirror, out=None if scale is None else half)
+        u += mirror
+        u[self.lone] *= 0.5                 # paired with itself: h A_ij + h A_ij, halved
+        diff[self.lone] = u[self.lone]      # (its mirror is 0)
+        u[self.empty] = diff[self.empty] = 0.0
+        if shift:
+            u[self.heads] += shift
+        U = sp.csr_matrix((u, self.u_indices, self.u_indptr), shape=(self.n, self.n))
+        return U, (float(diff @ diff), float(u @ u))
+
+    def _halves(self, scale, scratch):
+        """``h_ij = (s_i / 2) s_j`` on the upper pattern (``1/2`` unscaled): exactly half of
+        the ``s_i s_j`` that scaled ``A_ij`` and ``A_ji`` to ``B = S A S``.  ``scratch``: an
+        array of that size to use (and overwrite)."""
+        if scale is None:
+            return 0.5
+        half = np.repeat(0.5 * scale, self.counts)
+        half *= np.take(scale, self.u_cols, out=scratch, mode="clip")
+        return half
 
 
-_UPPER_MAPS = []          # the most recent patterns, newest last
+def _check_pairs(norms, rtol=SYMMETRY_RTOL):
+    """Raise :class:`ValueError` unless ``|B - B^T| <= rtol |B + B^T|`` (``norms`` from
+    :meth:`_Pattern.upper`: the squares of half of both, over the upper pattern).
 
-
-def _upper_csr(A):
-    """Upper triangle of the symmetric part ``(A + A^T) / 2``, every diagonal entry stored.
-
-    PARDISO's symmetric modes read the upper triangle and require the diagonal in the pattern.
-    The pattern is the union of those of ``triu(A)`` and ``triu(A^T)``: assembled tangents
-    are symmetric only to rounding, and scipy drops entries that come out exactly zero on one
-    side and not the other.  Explicit zeros of ``A`` are kept, so that the pattern depends on
-    the stored pattern of ``A`` only.  ``A``: CSR with sorted indices.  The gather map of the
-    last few patterns is cached (:class:`_UpperMap`): a Newton path factorizes hundreds of
-    matrices of one pattern.
+    Deterministic and nearly free, as the pairs ``(B_ij, B_ji)`` are at hand; an assembled
+    tangent, symmetric to rounding, is at ~1e-16, a general matrix at O(1).
     """
-    for k, upper in enumerate(_UPPER_MAPS):
-        if upper.fits(A):
-            _UPPER_MAPS.append(_UPPER_MAPS.pop(k))
-            return upper(A)
-    upper = _UpperMap(A)
-    _UPPER_MAPS.append(upper)
-    del _UPPER_MAPS[:-3]
-    return upper(A)
+    dd, uu = norms
+    if dd > rtol * rtol * uu:
+        with np.errstate(divide="ignore"):
+            raise _asymmetry_error(float(np.sqrt(np.divide(dd, uu))), rtol)
+
+
+_PATTERNS = []          # the most recent patterns, newest last
+
+
+def _find_pattern(A):
+    """The cached :class:`_Pattern` that ``A`` fits (moved to the newest place), or ``None``."""
+    for k, pattern in enumerate(_PATTERNS):
+        if pattern.fits(A):
+            _PATTERNS.append(_PATTERNS.pop(k))
+            return pattern
+    return None
+
+
+def _pattern(A):
+    """``(A, pattern)``: ``A`` (CSR) made canonical if needed, and its :class:`_Pattern`.
+
+    A match with a cached pattern proves ``A`` canonical, so no sort check is needed then.
+    Otherwise ``A`` is sorted and its duplicates summed (copies) -- the gather used to sum
+    them too -- and a new pattern is built.  The last three patterns are kept: a Newton path
+    factorizes hundreds of matrices of one pattern.
+    """
+    pattern = _find_pattern(A)
+    if pattern is not None:
+        return A, pattern
+    A = _as_square_csr(A)
+    if not A.has_canonical_format:
+        A = A.copy()
+        A.sum_duplicates()
+    pattern = _find_pattern(A)
+    if pattern is None:
+        pattern = _Pattern(A)
+        _PATTERNS.append(pattern)
+        del _PATTERNS[:-3]
+    return A, pattern
+
+
+def _equilibration_scale(A, pattern=None):
+    """``s = |diag A|^(-1/2)`` (1 where the diagonal is 0) for :func:`equilibrated`; the
+    diagonal from ``A``'s :class:`_Pattern` if given (a gather, not ``A.diagonal()``)."""
+    d = np.abs(A.diagonal() if pattern is None else pattern.diagonal(A.data))
+    d[d == 0.0] = 1.0
+    return 1.0 / np.sqrt(d)
 
 
 def equilibrated(A):
@@ -280,15 +397,15 @@ def equilibrated(A):
     A congruence, so the inertia is unchanged, while the very different scales of the dofs
     (displacements, deflections, Argyris' Hessian dofs at tau >> 1) no longer spoil PARDISO's
     pivoting (unequilibrated, the Argyris tangent at tau = 188 gave 18 perturbed pivots and a
-    residual of 3e-3).  ``A`` sparse square; the result is CSR on ``A``'s pattern (its data
-    scaled in place of two sparse products).
+    residual of 3e-3).  ``A`` sparse square; the result is CSR on ``A``'s pattern, its own
+    arrays, ``B_ij = A_ij (s_i s_j)``.  :func:`factorize` and
+    :meth:`SparseSolver.factorize_equilibrated` never form it: they scale while gathering.
     """
     A = sp.csr_matrix(A)
-    d = np.abs(A.diagonal())
-    d[d == 0.0] = 1.0
-    s = 1.0 / np.sqrt(d)
-    B = A.copy()
-    B.data *= np.repeat(s, np.diff(A.indptr)) * s[A.indices]
+    s = _equilibration_scale(A, _find_pattern(A))
+    factor = np.repeat(s, np.diff(A.indptr))
+    factor *= np.take(s, A.indices)
+    B = sp.csr_matrix((A.data * factor, A.indices.copy(), A.indptr.copy()), shape=A.shape)
     return B, s
 
 
@@ -613,6 +730,11 @@ def _pardiso_call(self, phase, maxfct, mnum, n, data, ia, ja, b, x):
     return error.value
 
 
+def _root(array):
+    """The array that owns ``array``'s memory (scipy's constructor stores views)."""
+    return array if array.base is None else array.base
+
+
 def _pattern_keys(indptr, indices):
     """``row * n + column`` of the entries of an n x n CSR pattern (sorted indices): ascending."""
     n = indptr.size - 1
@@ -703,6 +825,7 @@ class _PardisoHandle:
         self.indptr = U.indptr.copy()
         self.indices = U.indices.copy()
         self._keys = None  # sorted row * n + column of the pattern, built when first needed
+        self._source = (_root(U.indptr), _root(U.indices))      # for embed: same arrays?
         self._ia = (U.indptr + 1).astype(np.int32)
         self._ja = (U.indices + 1).astype(np.int32)
         self.free_slots = list(range(maxfct, 0, -1))
@@ -726,6 +849,8 @@ class _PardisoHandle:
         """
         if U.shape[0] != self.n:
             return None
+        if _root(U.indptr) is self._source[0] and _root(U.indices) is self._source[1]:
+            return U.data         # views of a _Pattern's own arrays: nobody writes to them
         if np.array_equal(U.indptr, self.indptr) and np.array_equal(U.indices, self.indices):
             return U.data
         if U.nnz > self.indices.size:
@@ -853,7 +978,9 @@ class SparseSolver:
     both patterns.  Up to ``max_factors`` factors of one analysis may be alive at once (the
     Newton loop ``F = solver.factorize(K)`` holds two during the call); one more starts a new
     analysis, so that earlier factors stay valid.  SuperLU has no separate analysis and
-    factorizes from scratch every time.
+    factorizes from scratch every time.  :meth:`factorize_equilibrated` factorizes the
+    equilibrated ``S A S + shift I`` (:func:`equilibrated`; Newton's shifted tangent) without
+    forming it: PARDISO's symmetric path scales the entries as it gathers the upper triangle.
 
     Parameters
     ----------
@@ -865,9 +992,11 @@ class SparseSolver:
     max_factors : int, optional
         PARDISO factors kept per analysis (``maxfct``), default 2.
     check_symmetry : bool, optional
-        Check ``symmetric=True`` matrices with two random matrix-vector products (default
-        ``True``; costs far less than the factorization) and raise :class:`ValueError` if the
-        relative asymmetry exceeds ``1e-10``.
+        Check ``symmetric=True`` matrices (default ``True``; costs far less than the
+        factorization) and raise :class:`ValueError` if the relative asymmetry exceeds
+        :data:`SYMMETRY_RTOL` (``1e-10``): PARDISO compares ``|B - B^T|`` with ``|B + B^T|``
+        (Frobenius norms of the upper pairs it gathers), SuperLU ``y.B x`` with ``x.B y`` for
+        random ``x, y``.
     precision : str, optional
         ``"double"`` (default) or ``"single"`` (PARDISO only: ``iparm(28)``; SuperLU ignores
         it).
@@ -924,24 +1053,57 @@ class SparseSolver:
             The backend failed for another reason.
 
         """
+        return self._factorize(A)[0]
+
+    def factorize_equilibrated(self, A, shift=0.0):
+        """Factorize ``S A S + shift I``, ``S = diag(s)``, ``s = |diag A|^(-1/2)`` (1 where the
+        diagonal is 0; see :func:`equilibrated`) without forming ``S A S``.
+
+        Returns ``(factor, s)``: ``factor`` of ``S A S + shift I`` (so ``x = s * factor.solve(s
+        * b)`` solves ``(A + shift S^-2) x = b``), with its inertia.  Bit for bit the factor of
+        ``equilibrated(A)`` with ``shift`` added to its diagonal, for about a third of the
+        preparation (``benchmarks/bench_factor_overhead.py``): PARDISO's symmetric path scales
+        the pairs as it gathers them.
+        """
+        return self._factorize(A, True, shift)
+
+    def _factorize(self, A, equilibrate=False, shift=0.0):
+        """``(factor, s)`` of ``S A S + shift I`` (``S = I``, ``s = None`` unless
+        ``equilibrate``); the work of :meth:`factorize` and :meth:`factorize_equilibrated`."""
         start = time.perf_counter()
-        A = _as_square_csr(A)
+        A = _as_square_csr(A, sort=False)
         _COUNT[0] += 1
         if A.shape[0] == 0:
             raise ValueError("Cannot factorize an empty (0x0) matrix.")
+        if self.backend == "superlu" or not self.symmetric:
+            A, s = _equilibrated_shifted(A, shift) if equilibrate else (A, None)
+            return self._factorize_plain(_as_square_csr(A), start), s
+        A, pattern = _pattern(A)
+        s = _equilibration_scale(A, pattern) if equilibrate else None
+        U, norms = pattern.upper(A.data, s, shift)
+        if self.check_symmetry:
+            _check_pairs(norms)
+        return self._pardiso_factor(U, start), s
+
+    def _factorize_plain(self, A, start):
+        """SuperLU, or PARDISO's general mode: ``A`` (sorted CSR) as it is."""
         if self.symmetric and self.check_symmetry:
             _check_symmetric(A)
-        if self.backend == "superlu":
-            prepared = time.perf_counter()
-            F = SuperLUFactor(A, self.symmetric)
-            F.info.update(
-                analysis_reused=False,
-                prepare_s=prepared - start,
-                analysis_s=None,
-                factorization_s=time.perf_counter() - prepared,
-            )
-            return F
-        U = _upper_csr(A) if self.symmetric else _full_csr(A)
+        if self.backend != "superlu":
+            return self._pardiso_factor(_full_csr(A), start)
+        prepared = time.perf_counter()
+        F = SuperLUFactor(A, self.symmetric)
+        F.info.update(
+            analysis_reused=False,
+            prepare_s=prepared - start,
+            analysis_s=None,
+            factorization_s=time.perf_counter() - prepared,
+        )
+        return F
+
+    def _pardiso_factor(self, U, start):
+        """PARDISO's factor of ``U`` (the upper triangle, or the whole general matrix),
+        reusing the analysis when ``U`` fits its pattern."""
         prepared = time.perf_counter()
         h = self._handle
         data = h.embed(U) if h is not None and h.free_slots else None
@@ -962,6 +1124,15 @@ class SparseSolver:
             factorization_s=time.perf_counter() - analysed,
         )
         return F
+
+
+def _equilibrated_shifted(A, shift):
+    """``(S A S + shift I, s)`` formed (:func:`equilibrated`; the diagonal set as Newton's
+    shifted step used to set it), for the paths that do not scale while gathering."""
+    B, s = equilibrated(A)
+    if shift:
+        B.setdiag(B.diagonal() + shift)
+    return B, s
 
 
 _SHARED = {}
@@ -1030,9 +1201,9 @@ def factorize(A, symmetric=True, backend="auto", equilibrate=True):
     if not (symmetric and equilibrate and sp.issparse(A) and A.ndim == 2
             and A.shape[0] == A.shape[1]):
         return solver.factorize(A)   # (and the solver's own checks of bad input)
-    # symmetric diagonal equilibration (a congruence: same inertia; see equilibrated)
-    B, scale = equilibrated(A)
-    return EquilibratedFactor(solver.factorize(B), scale)
+    # symmetric diagonal equilibration (a congruence: same inertia; see equilibrated),
+    # scaled while gathering the upper triangle rather than formed
+    return EquilibratedFactor(*solver.factorize_equilibrated(A))
 
 
 class EquilibratedFactor:

@@ -41,7 +41,7 @@ import scipy.sparse.linalg as spla
 
 from femshell.options import NewtonOptions, OptionsError
 from femshell.solve.krylov import forcing_term, preconditioned_cg, preconditioner
-from femshell.solve.linalg import EquilibratedFactor, equilibrated, shared_solver
+from femshell.solve.linalg import EquilibratedFactor, shared_solver
 
 __all__ = ["ENERGY_ROUND_OFF", "NewtonFailure", "NewtonResult", "newton", "newton_options"]
 
@@ -133,19 +133,12 @@ def _shifted_step(solver, K, g, mu, mu0, mu_max, shift_raise=10.0):
 
     Factorizes the equilibrated ``S (K + μ D) S = S K S + μ I``.  Returns ``p, μ`` and the
     ``(factor, S)`` used, for reuse (:func:`_reused_step`)."""
-    A, s = equilibrated(K)
-    diagonal = A.diagonal()
-
-    def shifted(mu):            # S K S + mu I on the same pattern (so the analysis is reused)
-        B = A.copy()
-        B.setdiag(diagonal + mu)
-        return B
     factor = None
     while True:
         if factor is not None:   # a rejected shift's factor: let its PARDISO slot go first
             factor.free()        # (else 3 alive with the caller's last: a new analysis)
-        try:
-            factor = solver.factorize(shifted(mu) if mu > 0 else A)
+        try:     # S K S + mu I on K's pattern (so the analysis is reused), scaled in the gather
+            factor, s = solver.factorize_equilibrated(K, shift=mu if mu > 0 else 0.0)
         except np.linalg.LinAlgError:          # singular: shift further
             factor, ok = None, False
         else:
