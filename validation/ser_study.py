@@ -30,7 +30,7 @@ same starting points:
     predictor; many unstable pairs) -- labelled so in the report.
 
 Each solve records Newton iterations, ``NewtonResult.factorizations`` (shifted solves, one per
-iteration), every numerical factorization (counted on ``SparseSolver.factorize``: including the
+iteration), every numerical factorization (counted on ``SparseSolver._factorize``: including the
 shifts rejected by the inertia), wall time (``MKL_NUM_THREADS = OMP_NUM_THREADS = 1`` expected),
 final energy and scaled residual, the per-iteration history (residual, energy, shift, step), the
 inertia of the reduced tangent at the end state
@@ -135,21 +135,22 @@ def pseudo_transient(problem, y0, rtol=1e-9, max_iter=150, mu0=1e-4, mu_min=1e-8
 
 @contextlib.contextmanager
 def counted_factorizations():
-    """Count every numerical factorization (``SparseSolver.factorize`` calls, failed ones too)
-    inside the block: ``with counted_factorizations() as count: ...; count[0]``."""
+    """Count every numerical factorization (``SparseSolver._factorize`` calls, behind
+    ``factorize`` and ``factorize_equilibrated``, failed ones too) inside the block:
+    ``with counted_factorizations() as count: ...; count[0]``."""
     from femshell.solve.linalg import SparseSolver
 
-    real, count = SparseSolver.factorize, [0]
+    real, count = SparseSolver._factorize, [0]
 
-    def factorize(self, A):
+    def factorize(self, A, *args, **kwargs):
         count[0] += 1
-        return real(self, A)
+        return real(self, A, *args, **kwargs)
 
-    SparseSolver.factorize = factorize
+    SparseSolver._factorize = factorize
     try:
         yield count
     finally:
-        SparseSolver.factorize = real
+        SparseSolver._factorize = real
 
 
 # --------------------------------------------------------------------------------------------

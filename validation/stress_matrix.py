@@ -10,7 +10,8 @@ re-implemented: two thin, temporary instruments observe it while a cell runs (an
   attempts, from :class:`femshell.solve.newton.NewtonFailure`) is kept, and every state it returns is
   checked for NaN/Inf before ``indent``/``pressurize`` can save it (a non-finite state stops the
   cell with :class:`NonFiniteState`, reported, never saved);
-* ``femshell.solve.linalg.SparseSolver.factorize`` is wrapped, so that the PARDISO statistics of every
+* ``femshell.solve.linalg.SparseSolver._factorize`` (behind ``factorize`` and
+  ``factorize_equilibrated``) is wrapped, so that the PARDISO statistics of every
   factorization (perturbed pivots, inertia) are counted.
 
 Recorded per cell: status (``converged``, or the failure message verbatim with its type), saved
@@ -246,7 +247,7 @@ class Instruments:
         import femshell.wrinkling.guard as guard
         from femshell.solve.newton import NewtonFailure
 
-        real_newton, real_factorize = path.newton, linalg.SparseSolver.factorize
+        real_newton, real_factorize = path.newton, linalg.SparseSolver._factorize
         inst = self
 
         def newton(problem, y0, **options):
@@ -281,21 +282,21 @@ class Instruments:
             inst.last = (problem, result.state)
             return result
 
-        def factorize(solver, A):
-            F = real_factorize(solver, A)
+        def factorize(solver, A, *args, **kwargs):
+            F, s = real_factorize(solver, A, *args, **kwargs)
             inst.factorizations += 1
             k = int(F.info.get("perturbed_pivots") or 0)
             if k:
                 inst.perturbed += 1
                 inst.perturbed_max = max(inst.perturbed_max, k)
-            return F
+            return F, s
 
-        path.newton, guard.newton, linalg.SparseSolver.factorize = newton, newton, factorize
+        path.newton, guard.newton, linalg.SparseSolver._factorize = newton, newton, factorize
         try:
             yield self
         finally:
             path.newton, guard.newton = real_newton, real_newton
-            linalg.SparseSolver.factorize = real_factorize
+            linalg.SparseSolver._factorize = real_factorize
 
     def summary(self):
         return dict(newton_solves=self.solves, failed_solves=self.failed_solves,
