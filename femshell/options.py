@@ -250,6 +250,11 @@ class FollowOptions:
     step_max_iter: int = 10
     # residual growth (x the previous) at which plain Newton gives up: the predictor was too far
     divergence_factor: float = 10.0
+    # plain Newton's chord steps: an iteration reuses the newest factorization at hand (its
+    # previous iteration's, or the stability check's of the last converged state) when that
+    # step cuts the residual to at most this fraction, else it refactorizes (a solve costs
+    # ~1/15 of a factorization at 400k dofs; measured rates 0.01-0.12 near convergence)
+    chord_contraction: float = 0.25
     # consecutive plain-Newton failures answered by a shorter step before damped Newton takes
     # over: damped Newton near a saddle slides off the branch
     plain_failures: int = 2
@@ -290,7 +295,7 @@ class FollowOptions:
         own = "FollowOptions"
         for name in ("asymmetry_tol", "neutral_eigenvalue", "singular_eigenvalue", "rtol",
                      "onset_tol", "pair_tol", "slaving", "wrinkled_asymmetry", "min_kick_depth",
-                     "energy_rise"):
+                     "energy_rise", "chord_contraction"):
             value = getattr(self, name)
             _require(isinstance(value, (int, float)) and value > 0, own, name, value,
                      "a positive number")
@@ -310,6 +315,8 @@ class FollowOptions:
         _require(self.divergence_factor > 1, own, "divergence_factor", self.divergence_factor,
                  "> 1 (a growth of the residual)")
         _require(self.onset_tol < 1, own, "onset_tol", self.onset_tol, "< 1 (relative)")
+        _require(self.chord_contraction < 1, own, "chord_contraction", self.chord_contraction,
+                 "< 1 (a chord step must shrink the residual)")
         _require(self.pair_tol < 1, own, "pair_tol", self.pair_tol, "< 1 (relative)")
         _require(0 < self.slide_residual_drop < 1, own, "slide_residual_drop",
                  self.slide_residual_drop, "in (0, 1)")

@@ -203,6 +203,7 @@ class BranchFollower:
 
     #: the tuning rules (a class default too, for a follower restored without ``__init__``)
     options: FollowOptions = FOLLOW_DEFAULTS
+    _chord = None
 
     def __init__(self, model, constraints, pressurized_state, kind="point", punch_radius=None,
                  imperfection="mode", amplitude=1e-2, seed=0, locate=True, tol=None,
@@ -229,6 +230,7 @@ class BranchFollower:
         self._plain_failures = 0
         self._normal_form = None      # set by the switch at the onset, for the next predictor
         self._tangent = {}            # the last check's factorization (see _neutral)
+        self._chord = None            # the same, for the next plain-Newton step's chord
         self.carried = None           # a retry slide's last state, for the halved retry
 
     # -- the step's predictor and solve ------------------------------------------------------
@@ -251,6 +253,7 @@ class BranchFollower:
         """
         kept, self._tangent = self._tangent, {}
         carried, self.carried = self.carried, None
+        self._chord = kept.get("factor") if self.axisymmetric else None
         if carried is not None:
             log.info("follow: the halved retry to delta %.6g starts where the failed retry's "
                      "slide ended", delta_new)
@@ -333,10 +336,11 @@ class BranchFollower:
         :class:`NewtonFailure` on the first failures: a shorter step first, since damped Newton
         near a saddle slides off the branch over tens of iterations."""
         rtol = newton_options.get("rtol", self.options.rtol)
+        factor, self._chord = self._chord, None
         try:
             x, iterations, residual = axisymmetric_newton(
                 self.model, cons, guess, rtol=rtol, max_iter=self.options.step_max_iter,
-                options=self.options)
+                options=self.options, factor=factor)
         except NewtonFailure as err:
             self._plain_failures += 1
             if self._plain_failures <= self.options.plain_failures:
@@ -353,7 +357,7 @@ class BranchFollower:
         """The step's stability columns, ``branch`` included; the check's factorization is kept
         (``_tangent``) for the neutral-mode test and the next predictor.  ``reference``: the
         axisymmetric state at this depth, where known (the switch), for the asymmetry."""
-        self._tangent = {}
+        self._tangent, self._chord = {}, None
         rec, _, _ = equilibrium_stability(self.model, cons, x, self.k, self.radii, self.eigen,
                                           keep=self._tangent, reference=reference,
                                           options=self.options)
@@ -395,7 +399,7 @@ class BranchFollower:
         bisected and, from an axisymmetric step, the switch just past it
         (:meth:`_switch_at_onset`).  Returns the switch's ``(x, columns)`` or None."""
         self.axisymmetric = False
-        self._tangent = {}       # the bisection and the switch factorize on their own
+        self._tangent, self._chord = {}, None    # the bisection, the switch: their own
         if not self.locate or self.onset is not None:
             return None
         onset = self._locate(delta, x)

@@ -115,7 +115,7 @@ def equilibrium_stability(model, cons, x, k, radii, eigen=True, keep=None, refer
 
 
 def axisymmetric_newton(model, constraints, x0, rtol=None, max_iter=None,
-                        options: FollowOptions = FOLLOW_DEFAULTS):
+                        options: FollowOptions = FOLLOW_DEFAULTS, factor=None):
     r"""Plain (undamped, unshifted) Newton from an axisymmetric predictor to the nearby
     equilibrium, stable or not.
 
@@ -123,7 +123,8 @@ def axisymmetric_newton(model, constraints, x0, rtol=None, max_iter=None,
     shift amplifies the round-off wrinkle components at a saddle by up to ``1/μ`` per
     iteration, while plain Newton from a good predictor converges quadratically to the
     axisymmetric saddle.  Use it from predictors O(step²) close (interpolation between
-    converged states).
+    converged states).  Each iteration first tries the chord step on the newest factorization
+    at hand (:func:`_chord_or_newton`).
 
     Parameters
     ----------
@@ -135,12 +136,19 @@ def axisymmetric_newton(model, constraints, x0, rtol=None, max_iter=None,
         On the scaled residual ``‖R_y‖ / ‖Zᵀ load‖``, as :func:`femshell.solve.newton.newton`.
     max_iter : int, default ``options.bisection_max_iter``
     options : FollowOptions
-        Also ``divergence_factor``: the residual growth that stops the iteration.
+        Also ``divergence_factor``: the residual growth that stops the iteration, and
+        ``chord_contraction``.
+    factor : Factor, optional
+        A factorization of a nearby tangent reduced by constraints of the same free dofs (the
+        stability check's of the last converged state) for the first chord step.
 
     Returns
     -------
     x : ndarray, shape (n_dofs,)
     iterations : int
+        Newton iterations on fresh factorizations (``max_iter`` caps them; the chord steps
+        between them, each shrinking the residual ``1 / chord_contraction``-fold, are at most
+        ``CHORD_BUDGET * max_iter`` in all, and are in the failure's history).
     residual : float
 
     Raises
@@ -155,22 +163,51 @@ def axisymmetric_newton(model, constraints, x0, rtol=None, max_iter=None,
     g = problem.gradient(y)
     res = np.linalg.norm(g) / problem.residual_scale
     history = [dict(iteration=0, residual=res)]
-    for it in range(1, max_iter + 1):
-        if res <= rtol:
-            return constraints.expand(y), it - 1, res
-        y = y - factorize(problem.hessian(y)).solve(g)
-        g = problem.gradient(y)
-        new = np.linalg.norm(g) / problem.residual_scale
-        history.append(dict(iteration=it, residual=new))
+    fresh, it = 0, 0
+    while res > rtol and fresh < max_iter and it < CHORD_BUDGET * max_iter:
+        it += 1
+        y, g, new, factor, refactorized = _chord_or_newton(problem, y, g, res, factor,
+                                                           options.chord_contraction)
+        fresh += refactorized
+        history.append(dict(iteration=it, residual=new, chord=not refactorized))
         if new > options.divergence_factor * res and new > rtol:
             raise NewtonFailure(f"axisymmetric_newton: residual grew from {res:.2e} to {new:.2e} "
                                 f"at iteration {it}; the predictor is too far (smaller bracket)",
                                 y, history)
         res = new
     if res <= rtol:
-        return constraints.expand(y), max_iter, res
-    raise NewtonFailure(f"axisymmetric_newton: no convergence in {max_iter} iterations (scaled "
-                        f"residual {res:.2e} > rtol {rtol:g})", y, history)
+        return constraints.expand(y), fresh, res
+    raise NewtonFailure(f"axisymmetric_newton: no convergence in {fresh} Newton iterations ({it} "
+                        f"with chord steps; scaled residual {res:.2e} > rtol {rtol:g})", y,
+                        history)
+
+
+def _chord_or_newton(problem, y, g, res, factor, contraction):
+    """One plain-Newton iteration from ``y`` (gradient ``g``, scaled residual ``res``):
+    ``(y, g, res, factor)`` after it.
+
+    Rule: the chord step ``-F⁻¹ g`` on the kept factorization ``F`` where it cuts the residual
+    to ``<= contraction * res``, else the Newton step on a fresh factorization of the tangent
+    at ``y``, which is kept for the next iteration.  Why: near convergence the tangent barely
+    changes, and a solve with an old factor costs a small fraction of a new factorization; a
+    refused chord step costs one solve and one residual.  Returns also whether it
+    refactorized (a Newton iteration, as the iteration cap and the step control count them)."""
+    scale = problem.residual_scale
+    if factor is not None:
+        y_c = y - factor.solve(g)
+        g_c = problem.gradient(y_c)
+        r_c = np.linalg.norm(g_c) / scale
+        if r_c <= contraction * res:
+            return y_c, g_c, r_c, factor, False
+    factor = None          # (its PARDISO slot free for the new one)
+    factor = factorize(problem.hessian(y))
+    y = y - factor.solve(g)
+    g = problem.gradient(y)
+    return y, g, np.linalg.norm(g) / scale, factor, True
+
+
+#: Iterations, chord steps included, that plain Newton may take: this x its ``max_iter``
+CHORD_BUDGET = 3
 
 
 class Bracketed(Exception):
@@ -386,13 +423,15 @@ def _bracket_open(lo, hi, negative_hi, tol, pair_tol):
     return (negative_hi is None or negative_hi > 2) and hi - lo > pair_tol * hi
 
 
-def _bisection_point(model, cons, delta, guess, newton_options, asymmetry_tol, options):
-    """``(x, iterations, residual)`` at one trial depth: plain Newton from ``guess``, damped
-    Newton as a fallback.  A damped Newton that failed after sliding off the branch counts as
-    solved: that it slid off is the answer (sliding off a saddle along soft modes is slow)."""
+def _bisection_point(model, cons, delta, guess, newton_options, asymmetry_tol, options,
+                     factor=None):
+    """``(x, iterations, residual)`` at one trial depth: plain Newton from ``guess`` (its first
+    chord step on ``factor``, the last point's stability factorization), damped Newton as a
+    fallback.  A damped Newton that failed after sliding off the branch counts as solved: that
+    it slid off is the answer (sliding off a saddle along soft modes is slow)."""
     try:
         return axisymmetric_newton(model, cons, guess, rtol=newton_options["rtol"],
-                                   options=options)
+                                   options=options, factor=factor)
     except NewtonFailure:
         log.info("onset bisection: plain Newton failed at delta %.8g; damped Newton", delta)
     try:
@@ -405,14 +444,16 @@ def _bisection_point(model, cons, delta, guess, newton_options, asymmetry_tol, o
     return cons.expand(result.state), result.iterations, result.residual
 
 
-def _bisection_record(model, cons, delta, solved, guess, k, radii, asymmetry_tol, options):
+def _bisection_record(model, cons, delta, solved, guess, k, radii, asymmetry_tol, options,
+                      keep=None):
     """The stability record (``stage = "bisect"``) of a solved trial depth, whether its state
     left the axisymmetric branch and whether only in a locked wave number: measured against its
     axisymmetric predictor ``guess`` (the branch at that depth; :func:`axisymmetry_defect`), so
-    that every ``m`` counts."""
+    that every ``m`` counts.  ``keep``: receives the inertia's factorization (as
+    :func:`equilibrium_stability`'s)."""
     x, iterations, residual = solved
-    rec, _, _ = equilibrium_stability(model, cons, x, k, radii, eigen=False, reference=guess,
-                                      options=options)
+    rec, _, _ = equilibrium_stability(model, cons, x, k, radii, eigen=False, keep=keep,
+                                      reference=guess, options=options)
     left = rec["asymmetry"] > asymmetry_tol
     locked = left and axisymmetry_defect(model, x) <= asymmetry_tol
     rec = dict(stage="bisect", delta=delta,
@@ -513,14 +554,16 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
         previous = None
     # (a path step's state: the rotation average only, see locked_harmonic_excess)
     axi_hi = (hi, x_hi) if axisymmetry_defect(model, x_hi) <= asymmetry_tol else None
-    departure, negative_hi, steps = None, None, []
+    departure, negative_hi, steps, kept = None, None, [], {}
     while _bracket_open(lo, hi, negative_hi, tol, pair_tol):
         mid = 0.5 * (lo + hi)
         cons = at(mid)
         guess = _bracket_predictor(mid, lo, x_lo, previous, axi_hi)
-        solved = _bisection_point(model, cons, mid, guess, newton_kw, asymmetry_tol, options)
+        solved = _bisection_point(model, cons, mid, guess, newton_kw, asymmetry_tol, options,
+                                  factor=kept.pop("factor", None))
+        kept = {}            # (the last point's factor released before this point's inertia)
         rec, left, locked = _bisection_record(model, cons, mid, solved, guess, k, radii,
-                                              asymmetry_tol, options)
+                                              asymmetry_tol, options, keep=kept)
         steps.append(rec)
         if rec["negative_eigenvalues"] == 0 and not left:
             previous, (lo, x_lo) = (lo, x_lo), (mid, solved[0])
@@ -530,6 +573,7 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
                 departure, negative_hi = (mid, solved[0], guess, locked), 0 if locked else None
             else:
                 axi_hi, negative_hi = (mid, solved[0]), rec["negative_eigenvalues"]
+    kept.clear()
     return _onset_of_bracket(model, at, ((lo, x_lo), hi), axi_hi, departure, steps, k, radii,
                              t0, options)
 
