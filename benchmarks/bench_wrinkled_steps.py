@@ -13,7 +13,11 @@ the branch cheapest.  ``--predictor`` adds the secant and a quadratic predictor 
 before, with the tangent) for the same step, Newton alone from each.
 
     python benchmarks/bench_wrinkled_steps.py RUN_DIR --step 17 --h 0.125,0.25,0.5 \
-        [--predictor [--predictor-h 0.25]]
+        [--predictor [--predictor-h 0.25]] [--linear direct,inexact]
+
+``--linear`` runs every step length once per Newton linear mode (``[solver] linear``: a fresh
+factorization per iteration, or CG preconditioned by the kept one), side by side in one
+process, and counts the CG iterations beside the factorizations.
 
 ``RUN_DIR`` is a ``femshell run`` folder on the wrinkled branch (``states/step_*.npz`` kept);
 ``--step`` one of its indentation steps past the onset (``steps.csv`` column ``step``).
@@ -35,6 +39,7 @@ from _results import write_result   # (benchmarks/_results.py)
 
 
 def main():
+    from femshell.solve.krylov import krylov_count
     from femshell.solve.linalg import factorization_count, resolve_backend
     from femshell.fem.model import EquilibriumProblem
     from femshell.solve.newton import NewtonFailure, newton
@@ -52,8 +57,11 @@ def main():
                     help="also compare tangent / secant / quadratic predictors (Newton only)")
     ap.add_argument("--predictor-h", default="0.25",
                     help="step lengths of the predictor comparison, comma-separated")
+    ap.add_argument("--linear", default="direct",
+                    help="Newton linear modes to compare (direct, inexact), comma-separated")
     args = ap.parse_args()
     hs = [float(v) for v in args.h.split(",")]
+    modes = args.linear.split(",")
 
     scene = load_scene(args.run_dir / "scene.toml")
     _, model, constraints, info = build_model(scene)
@@ -69,7 +77,18 @@ def main():
     x_p, x_a, d_a = state(0), state(args.step), float(row["delta"])
     kind, radius = scene.indenter.kind, scene.indenter.radius or None
     admissible = indenter_constraints(model, constraints, x_p, kind, radius)   # delta -> cons
-    options = _newton_options(scene)
+    base_options = _newton_options(scene)
+
+    def with_linear(mode):
+        """The scene's Newton options with the linear mode ``mode`` (its defaults otherwise)."""
+        from femshell.options import NewtonOptions
+
+        defaults = NewtonOptions()
+        extra = {} if mode == "direct" else dict(
+            forcing_max=defaults.forcing_max, krylov_max_iter=defaults.krylov_max_iter)
+        return {**base_options, **extra, "linear": mode}
+
+    options = base_options
 
     def follower():                       # a fresh follower, its check made at the start state
         f = BranchFollower(model, constraints, x_p, kind=kind, punch_radius=radius,
@@ -84,9 +103,10 @@ def main():
     print(f"{info['triangles']} triangles, {model.n_dofs} dofs; from step {args.step} at delta "
           f"= {d_a:g}; {machine}")
     steps = []
-    for h in hs:
+    for mode, h in [(mode, h) for mode in modes for h in hs]:
+        options = with_linear(mode)
         records = []
-        f0, t0 = factorization_count(), time.perf_counter()
+        f0, k0, t0 = factorization_count(), krylov_count(), time.perf_counter()
         try:
             indent(model, constraints, x_p, [d_a + h], kind=kind, punch_radius=radius,
                    initial_step=h, min_step=min(scene.solver.min_step, h), max_step=h,
@@ -96,15 +116,18 @@ def main():
         except (PathFailure, NewtonFailure) as err:   # a failed step is a result here
             status = f"failed: {err}"[:200]
         fact, wall = factorization_count() - f0, time.perf_counter() - t0
+        krylov = krylov_count() - k0
         end = dict(energy=float(records[-1]["energy"]),
                    negative_eigenvalues=int(records[-1].get("negative_eigenvalues", -1))
                    ) if records else dict(energy=None, negative_eigenvalues=None)
-        steps.append(dict(h=h, status=status, substeps=len(records),
+        steps.append(dict(linear=mode, h=h, status=status, substeps=len(records),
                           newton=[int(r["newton_iterations"]) for r in records],
-                          factorizations=fact, factorizations_per_delta=fact / h, wall_s=wall,
-                          **end))
-        print(f"h = {h:g}: {status}; {len(records)} step(s), Newton {steps[-1]['newton']}, "
-              f"{fact} factorizations ({fact / h:.1f} per unit delta), {wall:.1f} s", flush=True)
+                          factorizations=fact, factorizations_per_delta=fact / h, krylov=krylov,
+                          wall_s=wall, **end))
+        print(f"{mode}, h = {h:g}: {status}; {len(records)} step(s), Newton "
+              f"{steps[-1]['newton']}, {fact} factorizations ({fact / h:.1f} per unit delta), "
+              f"{krylov} CG iterations, {wall:.1f} s", flush=True)
+    options = base_options
 
     predictors = []
     if args.predictor:
@@ -135,11 +158,13 @@ def main():
                 print(f"h = {h:g}, {name}: initial residual {r0:.3e}, {out}, "
                       f"{predictors[-1]['factorizations']} factorizations", flush=True)
 
-    print("\n| h | status | Newton | factorizations | per unit delta | wall s |")
-    print("|---|---|---|---|---|---|")
+    print("\n| linear | h | status | Newton | factorizations | per unit delta | CG | wall s | "
+          "energy |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in steps:
-        print(f"| {r['h']:g} | {r['status'][:40]} | {r['newton']} | {r['factorizations']} | "
-              f"{r['factorizations_per_delta']:.1f} | {r['wall_s']:.1f} |")
+        print(f"| {r['linear']} | {r['h']:g} | {r['status'][:40]} | {r['newton']} | "
+              f"{r['factorizations']} | {r['factorizations_per_delta']:.1f} | {r['krylov']} | "
+              f"{r['wall_s']:.1f} | {r['energy']} |")
     write_result(f"wrinkled_steps_{info['triangles']}",
                  dict(machine=machine, run_dir=str(args.run_dir), scene=scene.name,
                       triangles=int(info["triangles"]), dofs=int(model.n_dofs), step=args.step,
