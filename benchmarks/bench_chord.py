@@ -7,8 +7,8 @@ check's) and refactorizes only where that step does not shrink the residual to
 ``FollowOptions.chord_contraction`` of itself.  This runs one small cap through its onset and
 past it twice in one process -- chord steps off (``chord_contraction`` so small that no chord
 step is ever taken) and on (the default) -- and prints per variant the factorizations, the
-Newton iterations, the wall time, the onset and the forces at the saved depths, and their
-largest difference.
+symbolic analyses beyond the first (a factor left alive costs one), the Newton iterations, the
+wall time, the onset and the forces at the saved depths, and their largest difference.
 
     python benchmarks/bench_chord.py [--level -1] [--tau 60] [--kind flat]
 
@@ -34,7 +34,7 @@ def follow(model, constraints, x_p, kind, punch, depths, contraction):
     """The cap followed through ``depths`` with ``chord_contraction = contraction``: the
     onset, the step records and the cost."""
     from femshell.options import FollowOptions, StepControl
-    from femshell.solve.linalg import factorization_count
+    from femshell.solve.linalg import factorization_count, shared_solver
     from femshell.solve.path import indent
     from femshell.wrinkling import BranchFollower
 
@@ -43,11 +43,13 @@ def follow(model, constraints, x_p, kind, punch, depths, contraction):
                               on_onset=located.append,
                               options=FollowOptions(onset_tol=1e-2,
                                                     chord_contraction=contraction))
-    f0, t0 = factorization_count(), time.perf_counter()
+    solver = shared_solver(n=constraints.n_free)
+    f0, a0, t0 = factorization_count(), solver.analyses, time.perf_counter()
     indent(model, constraints, x_p, list(depths), kind=kind, punch_radius=punch,
            control=StepControl(initial_step=0.5, max_step=1.0), follower=follower,
            on_step=lambda rec, x: steps.append(dict(rec)), max_iter=40)
     return dict(factorizations=factorization_count() - f0, wall_s=time.perf_counter() - t0,
+                analyses=shared_solver(n=constraints.n_free).analyses - a0,
                 newton=int(sum(r["newton_iterations"] for r in steps)),
                 steps=len(steps), delta_c=located[0].delta_c if located else None,
                 m_c=located[0].m_c if located else None,

@@ -164,3 +164,35 @@ def test_a_locked_onset_stops_at_tol_and_switches_from_the_departure(followed):
     switched = next(r for r in steps if r.get("perturbed"))
     assert switched["imperfection"] == "departure"
     assert switched["asymmetry"] > 1e-4          # measured against the branch at that depth
+
+
+def test_plain_newton_chord_steps_reuse_the_given_factor_without_a_new_analysis():
+    # axisymmetric_newton's chord steps (FollowOptions.chord_contraction): from the stability
+    # check's factorization at delta = 1.0, the step to 1.1 reaches the same equilibrium as
+    # Newton refactorizing at every iteration (to the tolerance, 1e-9 scaled residual: states
+    # to 1e-7 of max |x|), with fewer factorizations, and the factor it is given is consumed
+    # (freed, even while its caller still holds it): no third live factor, so no new symbolic
+    # analysis (before that rule, 3 extra analyses on this cap's followed path)
+    from femshell.solve.linalg import factorization_count, shared_solver
+    from femshell.solve.path import tangent_predictor
+    from femshell.wrinkling.onset import (axisymmetric_newton, equilibrium_stability,
+                                          indenter_constraints)
+
+    model = _model("flat", "polar", 14, 3.6)
+    constraints = model.clamped_edge()
+    x_p = pressurize(model, constraints, pressure_steps=2).state
+    at = indenter_constraints(model, constraints, x_p, "flat", PUNCH)
+    x1, _, _ = axisymmetric_newton(model, at(1.0), tangent_predictor(model, at(1.0), x_p))
+    solver = shared_solver(n=constraints.n_free)
+    kept = {}
+    equilibrium_stability(model, at(1.0), x1, 4, None, eigen=False, keep=kept)
+    analyses, f0 = solver.analyses, factorization_count()
+    given = kept.pop("factor")           # still referenced here, as a caller may
+    chord, _, _ = axisymmetric_newton(model, at(1.1), x1, factor=given)
+    chord_cost = factorization_count() - f0
+    assert solver.analyses == analyses and given.freed
+    f0 = factorization_count()
+    plain, _, _ = axisymmetric_newton(model, at(1.1), x1,
+                                      options=FollowOptions(chord_contraction=1e-300))
+    assert chord_cost < factorization_count() - f0
+    assert np.max(np.abs(chord - plain)) < 1e-7 * np.max(np.abs(plain))

@@ -140,7 +140,9 @@ def axisymmetric_newton(model, constraints, x0, rtol=None, max_iter=None,
         ``chord_contraction``.
     factor : Factor, optional
         A factorization of a nearby tangent reduced by constraints of the same free dofs (the
-        stability check's of the last converged state) for the first chord step.
+        stability check's of the last converged state) for the first chord step.  Consumed:
+        freed once a fresh one replaces it, so that the shared solver's two PARDISO slots
+        never run out (a third live factor costs a new symbolic analysis).
 
     Returns
     -------
@@ -171,10 +173,13 @@ def axisymmetric_newton(model, constraints, x0, rtol=None, max_iter=None,
         fresh += refactorized
         history.append(dict(iteration=it, residual=new, chord=not refactorized))
         if new > options.divergence_factor * res and new > rtol:
+            factor.free()
             raise NewtonFailure(f"axisymmetric_newton: residual grew from {res:.2e} to {new:.2e} "
                                 f"at iteration {it}; the predictor is too far (smaller bracket)",
                                 y, history)
         res = new
+    if factor is not None:
+        factor.free()
     if res <= rtol:
         return constraints.expand(y), fresh, res
     raise NewtonFailure(f"axisymmetric_newton: no convergence in {fresh} Newton iterations ({it} "
@@ -184,14 +189,15 @@ def axisymmetric_newton(model, constraints, x0, rtol=None, max_iter=None,
 
 def _chord_or_newton(problem, y, g, res, factor, contraction):
     """One plain-Newton iteration from ``y`` (gradient ``g``, scaled residual ``res``):
-    ``(y, g, res, factor)`` after it.
+    ``(y, g, res, factor, refactorized)`` after it.
 
     Rule: the chord step ``-F⁻¹ g`` on the kept factorization ``F`` where it cuts the residual
     to ``<= contraction * res``, else the Newton step on a fresh factorization of the tangent
     at ``y``, which is kept for the next iteration.  Why: near convergence the tangent barely
     changes, and a solve with an old factor costs a small fraction of a new factorization; a
-    refused chord step costs one solve and one residual.  Returns also whether it
-    refactorized (a Newton iteration, as the iteration cap and the step control count them)."""
+    refused chord step costs one solve and one residual.  ``refactorized``: a Newton
+    iteration, as the iteration cap and the step control count them.  A refused factor is
+    freed before the fresh one is made."""
     scale = problem.residual_scale
     if factor is not None:
         y_c = y - factor.solve(g)
@@ -199,7 +205,7 @@ def _chord_or_newton(problem, y, g, res, factor, contraction):
         r_c = np.linalg.norm(g_c) / scale
         if r_c <= contraction * res:
             return y_c, g_c, r_c, factor, False
-    factor = None          # (its PARDISO slot free for the new one)
+        factor.free()                   # its slot for the fresh one
     factor = factorize(problem.hessian(y))
     y = y - factor.solve(g)
     g = problem.gradient(y)
