@@ -33,6 +33,8 @@ from skfem.helpers import dd, ddot  # noqa: E402
 
 from femshell.fem.argyris import ElementTriArgyrisAffine  # noqa: E402
 
+from _results import cpu_name  # noqa: E402  (benchmarks/_results.py)
+
 SKFEM_LIMIT = 60.0  # seconds for one skfem Basis construction
 REPEATS = 3
 
@@ -71,13 +73,7 @@ def peak_memory(element, mesh, intorder):
 
 
 def machine():
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open('/proc/cpuinfo') as f:
-            cpu = next(line.split(':')[1].strip() for line in f if 'model name' in line)
-    except (OSError, StopIteration):
-        pass
-    return (f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, "
+    return (f"{cpu_name()}, {os.cpu_count()} cores; Python {platform.python_version()}, "
             f"numpy {np.__version__}, scipy {scipy.__version__}, scikit-fem {skfem.__version__}; "
             f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}; "
             f"load average {os.getloadavg()[0]:.1f}")

@@ -19,12 +19,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import time
 
-import numpy as np
 
-from _results import write_result   # (benchmarks/_results.py)
+from _results import cpu_name, write_result   # (benchmarks/_results.py)
 
 #: chord_contraction that no chord step meets: plain Newton refactorizes at every iteration
 NEVER = 1e-300
@@ -76,7 +74,7 @@ def main():
     x_p = pressurize(model, constraints, pressure_steps=2).state
     triangles = int(model.mesh.t.shape[1])
     print(f"tau = {args.tau:g}, radius 5, {args.kind} indenter, level {args.level}: {triangles} "
-          f"triangles, {model.n_dofs} dofs; {platform.processor() or platform.machine()}, "
+          f"triangles, {model.n_dofs} dofs; {cpu_name()}, "
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
     rows = {}
     for name, contraction in (("refactorize every iteration", NEVER),

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import statistics
 import sys
 import time
@@ -37,7 +36,8 @@ import numpy as np
 import scipy
 import scipy.sparse as sp
 
-from _results import write_result   # (benchmarks/_results.py)
+import _results   # (benchmarks/_results.py)
+from _results import write_result
 from femshell.solve import linalg
 
 
@@ -250,17 +250,9 @@ def pattern_build(K):
 
 
 def machine():
-    """The CPU (from /proc/cpuinfo), cores, versions and load."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":")[1].strip() for line in f if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0],
-            "numpy": np.__version__, "scipy": scipy.__version__,
-            "MKL_NUM_THREADS": os.environ.get("MKL_NUM_THREADS"),
-            "load_average": os.getloadavg()}
+    """The machine (``_results.machine``), versions and MKL's thread setting."""
+    return {**_results.machine(), "python": sys.version.split()[0], "numpy": np.__version__,
+            "scipy": scipy.__version__, "MKL_NUM_THREADS": os.environ.get("MKL_NUM_THREADS")}
 
 
 def table(results, n, nnz):

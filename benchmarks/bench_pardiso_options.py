@@ -17,13 +17,12 @@ stability check).  Writes ``benchmarks/results/pardiso_options_<triangles>.json`
 from __future__ import annotations
 
 import argparse
-import platform
 import time
 
 import numpy as np
 import scipy.sparse as sp
 
-from _results import write_result   # (benchmarks/_results.py)
+from _results import cpu_name, write_result   # (benchmarks/_results.py)
 
 #: femshell's own settings (femshell.solve.linalg._IPARM, symmetric), Intel's 1-based numbers
 BASE = {1: 1, 2: 2, 10: 8, 11: 0, 13: 0, 18: -1, 21: 1, 24: 0}
@@ -95,7 +94,7 @@ def main():
     B, triangles, delta = _tangent(args.run_dir, args.step)
     U = sp.triu(B, format="csr")
     U.sort_indices()
-    print(f"{platform.processor() or platform.machine()}: {triangles} triangles, delta {delta:g}, "
+    print(f"{cpu_name()}: {triangles} triangles, delta {delta:g}, "
           f"{U.shape[0]} free dofs, {U.nnz} upper nonzeros")
     rows = []
     for label, mtype, changes in VARIANTS:
