@@ -78,10 +78,15 @@ def _p1_interpolator(model, nodal):
     """``f(px, py) -> (k, n)``: the P1 interpolants of ``k`` nodal fields (each shape
     ``(n_vertices,)``) at points, NaN outside the mesh.  matplotlib's trapezoid-map triangle
     finder is robust on the polar mesh's long elements (scikit-fem's probes search all
-    triangles per point: 66 GB for 80 rings of 1024 points on the default mesh)."""
+    triangles per point: 66 GB for 80 rings of 1024 points on the default mesh).  The
+    triangulation is cached on the model: its triangle finder is the costly part, and every
+    saved depth samples the same mesh."""
     import matplotlib.tri as mtri
 
-    tri = mtri.Triangulation(model.mesh.p[0], model.mesh.p[1], model.mesh.t.T)
+    tri = getattr(model, "_p1_triangulation", None)
+    if tri is None:
+        tri = model._p1_triangulation = mtri.Triangulation(model.mesh.p[0], model.mesh.p[1],
+                                                           model.mesh.t.T)
     interpolators = [mtri.LinearTriInterpolator(tri, c) for c in nodal]
 
     def interpolate(px, py):
