@@ -112,6 +112,13 @@ class NewtonOptions:
     # the Krylov solve stays in double, the stability check's inertia is never single); single
     # also decides the shift loop's inertia, blind to eigenvalues below ~1e-7 (near the onset)
     factor_precision: str = "double"
+    # direct: an iteration after an unshifted one first tries the chord step on that
+    # iteration's factorization and keeps it where it cuts the residual to at most this
+    # fraction (and descends, no longer than the step before); 0: a fresh factorization always
+    chord_contraction: float = 0.25
+    # a chain of chord steps goes on only while, at its measured rate, it reaches rtol in at
+    # most this many more (else a fresh factorization: Newton's quadratic rate is cheaper)
+    chord_run: int = 3
 
     def __post_init__(self):
         own = "NewtonOptions"
@@ -146,6 +153,10 @@ class NewtonOptions:
                  "krylov_max_iter", self.krylov_max_iter, "an integer >= 1")
         _require(self.factor_precision in ("double", "single"), own, "factor_precision",
                  self.factor_precision, "'double' or 'single'")
+        _require(0 <= self.chord_contraction < 1, own, "chord_contraction",
+                 self.chord_contraction, "in [0, 1) (0: no chord steps)")
+        _require(isinstance(self.chord_run, int) and self.chord_run >= 1, own, "chord_run",
+                 self.chord_run, "an integer >= 1")
 
     @property
     def energy_round_off(self) -> float:
@@ -264,6 +275,10 @@ class FollowOptions:
     # relative bracket down to which the bisection goes on while more than one cos / sin pair is
     # unstable: the neutral curve delta_c(m) is flat, the first m to cross is the critical one
     pair_tol: float = 1e-7
+    # where the onset bracket's trial depths go: "count" aims at the first cos / sin pair's
+    # window by the negative-eigenvalue count N (N^2 grows linearly past the onset; bisection
+    # where that estimate is missing or did not halve the bracket), "bisection" halves always
+    onset_trials: str = "count"
     # -- the switch and the kicks --------------------------------------------------------------
     # perturbations per step before a saddle is kept and reported ([wrinkling] max_kicks)
     max_kicks: int = 3
@@ -318,6 +333,8 @@ class FollowOptions:
         _require(self.chord_contraction < 1, own, "chord_contraction", self.chord_contraction,
                  "< 1 (a chord step must shrink the residual)")
         _require(self.pair_tol < 1, own, "pair_tol", self.pair_tol, "< 1 (relative)")
+        _require(self.onset_trials in ("count", "bisection"), own, "onset_trials",
+                 self.onset_trials, "one of 'count', 'bisection'")
         _require(0 < self.slide_residual_drop < 1, own, "slide_residual_drop",
                  self.slide_residual_drop, "in (0, 1)")
         _require(len(self.switch_amplitudes) >= 1 and all(a > 0 for a in self.switch_amplitudes),

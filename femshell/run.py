@@ -82,7 +82,8 @@ def _newton_options(scene: Scene) -> dict:
     """The scene's :class:`femshell.options.NewtonOptions` fields, as keywords for the solvers."""
     solver = scene.solver
     options = dict(rtol=solver.tol, max_iter=solver.max_iter,
-                   rtol_stagnation=solver.rtol_stagnation)
+                   rtol_stagnation=solver.rtol_stagnation,
+                   chord_contraction=solver.chord_contraction)
     if solver.linear != "direct":
         options.update(linear=solver.linear, forcing_max=solver.forcing_max,
                        krylov_max_iter=solver.krylov_max_iter,
@@ -407,7 +408,7 @@ def _follower(scene, run, model, constraints, x_p, rows):
     options = FollowOptions(onset_tol=w.onset_tol, max_kicks=w.max_kicks,
                             slide_max_iterations=w.slide_max_iterations,
                             asymmetry_tol=w.asymmetry_tol, neutral_eigenvalue=w.neutral_eigenvalue,
-                            pair_tol=w.pair_tol)
+                            pair_tol=w.pair_tol, onset_trials=w.onset_trials)
     return BranchFollower(model, constraints, x_p, kind=scene.indenter.kind,
                           punch_radius=scene.indenter.radius or None,
                           imperfection=w.imperfection, amplitude=w.amplitude, seed=w.seed,

@@ -29,18 +29,21 @@ def mesh_study():
     return validation_script("mesh_study")
 
 
-def write_run(folder, rho, m, mesh):
-    """A finished run folder whose saved depth 5 counts ``m`` on the rings ``rho``."""
+def write_run(folder, rho, m, mesh, energy=-97.8, dynamic=None):
+    """A finished run folder whose saved depth 5 counts ``m`` on the rings ``rho`` at
+    ``energy``; ``dynamic``: the ``[dynamic]`` keys of a dynamic-relaxation run."""
+    extra = (dict(solver=dict(path="dynamic"), dynamic=dynamic) if dynamic is not None
+             else dict(wrinkling=dict(follow=True)))
     scene = parse_scene(dict(name="study", shell=dict(tau=TAU, nu=NU, cap_radius=CAP),
                              indenter=dict(kind="point", depths=[DELTA]), mesh=mesh,
-                             outputs=dict(wrinkles=True), wrinkling=dict(follow=True)))
+                             outputs=dict(wrinkles=True), **extra))
     run = RunDir(folder, scene)
     run.write_summary(status="complete", scene=scene.name,
                       parameters=dict(tau=TAU, nu=NU, cap_radius=CAP, indenter="point",
                                       punch_radius=0.0, depths=[DELTA]),
                       mesh=dict(triangles=1000, dofs=6000, min_angle=12.0),
                       onset=dict(delta_c=2.73, m_c=20))
-    run.add_step(dict(stage="indent", load=1.0, delta=DELTA, force=9.0, energy=-97.8,
+    run.add_step(dict(stage="indent", load=1.0, delta=DELTA, force=9.0, energy=energy,
                       newton_iterations=5, residual=1e-12, wall_s=1.0, saved=True,
                       negative_eigenvalues=1, neutral=True))
     n = rho.size
@@ -83,6 +86,24 @@ def test_per_ring_differences_and_ft_errors_as_constructed(runs, mesh_study):
     expected = np.median(np.abs(20.0 / theory.radial_wave_number(window, TAU, DELTA) - 1))
     assert ref["ft_median"] == pytest.approx(expected, rel=1e-12)
     assert ref["ft_rings"] == window.size
+
+
+def test_census_ranks_energies_per_mesh_and_names_each_path(tmp_path, mesh_study):
+    # two states on the default mesh (quasi-static, and a dynamic run 1e-3 higher), one on a
+    # jittered mesh: the energies are ranked on their own mesh only
+    write_run(tmp_path / "qs", RHO, np.full(RHO.size, 20.0), dict(level=0), energy=-97.8)
+    write_run(tmp_path / "dyn", RHO, np.full(RHO.size, 22.0), dict(level=0), energy=-97.799,
+              dynamic=dict(ramp_rate=0.02, noise=1e-6, seed=3, start_depth=2.5))
+    write_run(tmp_path / "jit", RHO, np.full(RHO.size, 20.0), dict(level=0, jitter=0.2),
+              energy=-90.0)
+    rows = mesh_study.compare([mesh_study.read_run(tmp_path / n) for n in ("qs", "dyn", "jit")],
+                              DELTA)
+    qs, dyn, jit = rows
+    assert qs["route"] == "quasi-static" and qs["energy_above_lowest"] == 0.0
+    assert dyn["route"].startswith("dynamic (ramp_rate 0.02") and "seed 3" in dyn["route"]
+    assert dyn["energy_above_lowest"] == pytest.approx(1e-3, rel=1e-9)
+    assert jit["energy_above_lowest"] == 0.0          # the lowest (only) state on its mesh
+    assert dyn["median_difference"] == pytest.approx(0.1, rel=1e-12)
 
 
 def test_report_and_verdict_on_the_command_line(runs, mesh_study, capsys):

@@ -40,7 +40,7 @@ class DoubleWell:
 def test_newton_converges_quadratically(cap_problem, caplog):
     problem, y0 = cap_problem
     with caplog.at_level(logging.DEBUG, logger="femshell.solve.newton"):
-        result = newton(problem, y0, rtol=1e-12)
+        result = newton(problem, y0, rtol=1e-12, chord_contraction=0.0)   # Newton's own rate
     r = np.array([h["residual"] for h in result.history])
     assert result.residual <= 1e-12 and result.iterations <= 8
     assert result.stop_reason == "converged"
@@ -54,6 +54,25 @@ def test_newton_converges_quadratically(cap_problem, caplog):
     x = problem.state(result.state)
     reduced = problem.constraints.reduce_vector(problem.model.residual(x))
     assert np.linalg.norm(reduced) <= 1e-12 * problem.residual_scale
+
+
+def test_chord_steps_reach_the_same_equilibrium_on_fewer_factorizations(cap_problem):
+    # the chord steps (NewtonOptions.chord_contraction) replace fresh factorizations near
+    # convergence; each one kept cuts the residual 4-fold, so the state is the same equilibrium
+    # to rtol: the energies agree to round-off and the states to the solve's conditioning
+    problem, y0 = cap_problem
+    plain = newton(problem, y0, rtol=1e-12, chord_contraction=0.0)
+    chord = newton(problem, y0, rtol=1e-12)
+    assert chord.residual <= 1e-12 and chord.stop_reason == "converged"
+    assert chord.chord_steps >= 2 and plain.chord_steps == 0
+    assert chord.factorizations < plain.factorizations
+    flags = [h["chord"] for h in chord.history[1:]]
+    assert chord.iterations == len(flags) and chord.chord_steps == flags.count(True)
+    r = [h["residual"] for h in chord.history]
+    assert all(r[k] <= 0.25 * r[k - 1] for k in range(1, len(r)) if chord.history[k]["chord"])
+    assert abs(chord.energy - plain.energy) <= 1e-12 * abs(plain.energy)
+    scale = np.abs(plain.state).max()
+    np.testing.assert_allclose(chord.state, plain.state, rtol=0, atol=1e-8 * scale)
 
 
 def test_newton_failure_carries_state(cap_problem):

@@ -157,6 +157,7 @@ class SolverSpec:
     forcing_max: float = 1e-2
     krylov_max_iter: int = 15
     factor_precision: str = "double"
+    chord_contraction: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -186,6 +187,7 @@ class Wrinkling:
     asymmetry_tol: float = 1e-8
     neutral_eigenvalue: float = 1e-10
     pair_tol: float = 1e-7
+    onset_trials: str = "count"
 
 
 @dataclass(frozen=True)
@@ -344,6 +346,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                 "the kept (preconditioner) factorizations in double or single "
                                 "precision (PARDISO's iparm(28); SuperLU: double); the Krylov "
                                 "solve stays in double", choices=("double", "single")),
+        "chord_contraction": Key("float", "-", 0.25, "[0, 0.9]", "linear = direct: a damped-"
+                                 "Newton iteration after an unshifted one first tries the "
+                                 "chord step on that one's factorization, kept where it cuts "
+                                 "the residual to this fraction; 0: a fresh factorization "
+                                 "every iteration", lo=0, hi=0.9),
     },
     "outputs": {
         "stability": Key("bool", "-", False, "true | false", "stability check at every step"),
@@ -391,6 +398,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pair_tol": Key("float", "-", 1e-7, "[1e-12, 0.1]", "relative onset bracket down to "
                         "which the bisection goes on while more than one cos / sin pair is "
                         "unstable (the first m to cross is the critical one)", lo=1e-12, hi=0.1),
+        "onset_trials": Key("str", "-", "count", "count | bisection", "where the onset "
+                            "bracket's trial depths go: aimed at the first cos / sin pair by "
+                            "the negative-eigenvalue count (N^2 linear in delta past the "
+                            "onset; bisection where that fails), or halving always",
+                            choices=("count", "bisection")),
     },
     "dynamic": {
         "alpha": Key("float", "1/time", _DYNAMIC.alpha, "[0, 1e6]", "mass-proportional "

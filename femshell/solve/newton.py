@@ -10,7 +10,9 @@ residual where the energy is flat to its round-off; and lowers the shift after a
 their measurements in ``docs/history/solve.md``.  With ``linear = "inexact"`` an iteration's
 system is solved instead by CG preconditioned with the last factorization, to the
 Eisenstat–Walker forcing term (:mod:`femshell.solve.krylov`), and refactorized only where that
-fails: the rules below are the same.
+fails: the rules below are the same.  With ``linear = "direct"`` an iteration after an unshifted
+one first tries the chord step on that one's factorization (``chord_contraction``,
+:meth:`_Descent.chord`).
 
 Stopping rules (:attr:`NewtonResult.stop_reason`), on the scaled residual ``r = ‖R‖ / R_ref``
 (``R_ref = problem.residual_scale``, else ``max(1, ‖R(y0)‖)``):
@@ -66,14 +68,16 @@ class NewtonResult:
     ----------
     state : ndarray, shape (m,)
         Converged free unknowns ``y``.
-    iterations : int
-        Newton steps taken.
     residual : float
         Scaled residual ``‖R_y‖₂ / R_ref`` at ``state``.
     energy : float
+    iterations : int
+        Newton steps taken, chord steps included (what ``max_iter`` caps and the step control
+        counts: a chord step is an iteration too, only a cheaper one).
     history : list of dict
-        One record per iteration: ``iteration``, scaled ``residual`` and ``energy`` after the step,
-        line-search ``step`` length (0 for the initial record), the ``shift`` μ used, ``wall_s``.
+        One record per iteration: ``iteration``, scaled ``residual`` and
+        ``energy`` after the step, line-search ``step`` length (0 for the initial record), the
+        ``shift`` μ used, ``chord`` (a chord step), ``wall_s``.
     factorizations : int
         Sparse factorizations made (rejected shifts included).
     krylov : int
@@ -92,6 +96,7 @@ class NewtonResult:
     factorizations: int = 0
     stop_reason: str = "converged"
     krylov: int = 0
+    chord_steps: int = 0
 
     def settled(self, tolerance):
         """Iterations after which the scaled residual stayed at or below ``tolerance`` (e.g.
@@ -236,13 +241,57 @@ class _Descent:
         if self.cache.get("n") != self.y.size:
             self.cache.clear()
         self.factorizations = self.reused = 0
+        self.chording = opts.chord_contraction > 0 and not self.inexact and not self.reuse
+        self.kept, self.last_step, self.chord_steps, self.chord_rate = None, np.inf, 0, None
         self.record(0, 0.0)
 
-    def record(self, k, alpha):
+    def record(self, k, alpha, chord=False):
         self.history.append(dict(iteration=k, residual=self.res, energy=self.energy, step=alpha,
-                                 shift=self.mu, wall_s=time.perf_counter() - self.t0))
-        log.debug("newton %3d  residual %.3e  energy %.12g  step %.3g  shift %.1e",
-                  k, self.res, self.energy, alpha, self.mu)
+                                 shift=self.mu, chord=chord, wall_s=time.perf_counter() - self.t0))
+        log.debug("newton %3d  residual %.3e  energy %.12g  step %.3g  shift %.1e%s",
+                  k, self.res, self.energy, alpha, self.mu, "  (chord)" if chord else "")
+
+    def release(self):
+        """Free the kept factorization (its PARDISO slot, for the next one)."""
+        if self.kept is not None:
+            self.kept[0].free()
+            self.kept = None
+
+    def chord(self):
+        """The chord step ``-K_j⁻¹ g`` on the kept factorization of an earlier unshifted
+        iteration ``j``, as the line search's point at full length, where it descends (Armijo,
+        or flat to round-off), is no longer than the step before and cuts the scaled residual to
+        ``chord_contraction`` of this one, and where the chain's last rate reaches ``rtol`` in at
+        most ``chord_run`` more such steps; else None, and the factor is freed.  Why: near
+        convergence the tangent barely changes, and at 400k dofs a solve costs ~1/15 of a
+        factorization, but a chord chain converges only linearly; the length bound keeps a
+        nearly neutral mode of ``K_j`` (a pattern's rotation) from carrying the step away."""
+        if self.kept is None:
+            return None
+        rate = self.chord_rate
+        if rate is not None and np.log(self.opts.rtol / self.res) / np.log(rate) > \
+                self.opts.chord_run:
+            self.release()
+            return None
+        factor, s = self.kept
+        p = -s * factor.solve(s * self.g)
+        step = np.abs(p).max() / (1.0 + np.abs(self.y).max())
+        slope = self.g @ p
+        found = None
+        if np.all(np.isfinite(p)) and slope < 0 and step <= self.last_step:
+            y_try = self.y + p
+            e_try = self.problem.energy(y_try)
+            change, round_off = abs(e_try - self.energy), self.flat_tol * max(1.0, abs(self.energy))
+            if np.isfinite(e_try) and (e_try <= self.energy + self.opts.armijo * slope
+                                       or self.flat(change, -slope, round_off)):
+                g_try = self.problem.gradient(y_try)
+                r_try = np.linalg.norm(g_try) / self.ref
+                if r_try <= self.opts.chord_contraction * self.res:
+                    found = (1.0, y_try, e_try, g_try, step, slope)
+                    self.chord_rate = max(r_try / self.res, 1e-16)
+        if found is None:
+            self.release()
+        return found
 
     def fail(self, message, reason):
         return NewtonFailure(f"newton: {message}", self.y, self.history, reason=reason)
@@ -264,6 +313,7 @@ class _Descent:
                 self.reused += 1
                 return p, False, None
         mu_tried = self.mu
+        self.release()                          # the kept factor's slot for the new one
         if self.inexact:
             self.preconditioner.release()       # its slot for the new factor
             self.eta = None                     # an exact solve: no forcing to carry
@@ -279,6 +329,8 @@ class _Descent:
                 p = self.refined(K, p, k)
         elif self.reuse:
             self.cache.update(n=self.y.size, factor=factor if self.mu == 0.0 else None)
+        elif self.chording and self.mu == 0.0:
+            self.kept, self.chord_rate = factor, None
         return p, self.mu > mu_tried, factor
 
     def inexact_step(self, K, k, forcing=None, fresh=False):
@@ -431,17 +483,19 @@ class _Descent:
                 raise self.fail(f"line search failed at iteration {k} (residual "
                                 f"{self.res:.3e}); try a smaller load step", "line-search")
 
-    def accept(self, found, raised, k):
-        """Move to the line search's point, lower the shift (unless this iteration raised it:
-        the lower one would be indefinite again), and return the stagnation rule that stops
-        here, or None."""
+    def accept(self, found, raised, k, chord=False):
+        """Move to the line search's (or the ``chord`` step's) point, lower the shift (unless
+        this iteration raised it: the lower one would be indefinite again), and return the
+        stagnation rule that stops here, or None."""
         opts = self.opts
         alpha, y_try, e_try, g_try, step, slope = found
         decrement = -0.5 * slope    # the quadratic model's E(y) - E(y*): unshifted, the gap
         decrease = self.energy - e_try
         self.y, self.g, self.energy = y_try, g_try, e_try
         res_old, self.res = self.res, np.linalg.norm(g_try) / self.ref
-        self.record(k, alpha)
+        self.last_step = alpha * step
+        self.chord_steps += chord
+        self.record(k, alpha, chord)
         shift_used = mu = self.mu
         if not raised:
             mu = mu / opts.shift_lower if self.shift_rule == "decade" \
@@ -494,30 +548,38 @@ def newton(problem, y0, *, options=None, reuse_cache=None, **fields):
     opts = newton_options(options, **fields)
     run = _Descent(problem, y0, opts, reuse_cache)
     reason = None
-    for k in range(1, opts.max_iter + 1):
-        if run.res <= opts.rtol:
-            break
-        # (the step's factor is not kept into the next iteration, but by inexact's own solver:
-        # with a raised shift's rejected tries, three factors alive at once overflow the
-        # shared analysis' two slots -- a new analysis)
-        found = run.iterate(problem.hessian(run.y), k)
-        if found == "neutral-mode":
-            reason = "neutral-mode"
-            break
-        reason = "no-descent" if found is None else run.accept(found, run.raised, k)
-        if reason is not None:
-            break
-    else:
-        if not run.res <= opts.rtol:                  # (NaN fails this too)
-            raise run.fail(f"no convergence in {opts.max_iter} iterations (scaled residual "
-                           f"{run.res:.3e} > rtol {opts.rtol:g})", "max-iter")
+    try:
+        for k in range(1, opts.max_iter + 1):
+            if run.res <= opts.rtol:
+                break
+            # (a step's factor is kept into the next iteration only for its chord step, and
+            # freed before any other is made: three alive at once overflow the shared
+            # analysis' two slots -- a new analysis)
+            found = run.chord()
+            if found is not None:
+                reason = run.accept(found, False, k, chord=True)
+            else:
+                found = run.iterate(problem.hessian(run.y), k)
+                if found == "neutral-mode":
+                    reason = "neutral-mode"
+                    break
+                reason = "no-descent" if found is None else run.accept(found, run.raised, k)
+            if reason is not None:
+                break
+        else:
+            if not run.res <= opts.rtol:                  # (NaN fails this too)
+                raise run.fail(f"no convergence in {opts.max_iter} iterations (scaled "
+                               f"residual {run.res:.3e} > rtol {opts.rtol:g})", "max-iter")
+    finally:
+        run.release()
     if reason not in (None, "neutral-mode", "step-stagnation") and not run.res <= opts.rtol:
         log.info("newton: stopped at residual %.2e (rtol %g): the energy is stationary to its "
                  "round-off along the damped step", run.res, opts.rtol)
-    log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps, %d CG iterations",
-              run.factorizations, run.reused, run.krylov)
+    log.debug("newton: %d factorizations, %d reused-factor (GMRES) steps, %d CG iterations, "
+              "%d chord steps", run.factorizations, run.reused, run.krylov, run.chord_steps)
     return NewtonResult(state=run.y, iterations=len(run.history) - 1, residual=run.res,
                         energy=run.energy, history=run.history,
                         factorizations=run.factorizations, krylov=run.krylov,
+                        chord_steps=run.chord_steps,
                         stop_reason="converged" if reason is None or run.res <= opts.rtol
                         else reason)

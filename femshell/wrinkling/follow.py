@@ -402,7 +402,7 @@ class BranchFollower:
         self._tangent, self._chord = {}, None    # the bisection, the switch: their own
         if not self.locate or self.onset is not None:
             return None
-        onset = self._locate(delta, x)
+        onset = self._locate(delta, x, rec["negative_eigenvalues"])
         if onset is None or rec["branch"] != "axisymmetric":
             return None
         return self._switch_at_onset(delta, onset)
@@ -511,17 +511,18 @@ class BranchFollower:
                             "%.3g failed (%s)", d_s, imp["amplitude"], err)
         return None
 
-    def _locate(self, delta, x):
-        """The onset bisected between the last stable step and ``(delta, x)``; recorded in
-        :attr:`onset` (a bracket of the steps, ``located = False``, if a bisection point did
-        not converge: reported, the path goes on)."""
+    def _locate(self, delta, x, negative=None):
+        """The onset bisected between the last stable step and ``(delta, x)`` (``negative``
+        eigenvalues); recorded in :attr:`onset` (a bracket of the steps, ``located = False``, if
+        a bisection point did not converge: reported, the path goes on)."""
         try:
             onset = locate_onset(self.model, self.constraints, self.x_p, self.stable, (delta, x),
                                  previous=self.previous_stable, kind=self.kind,
                                  punch_radius=self.punch_radius, tol=self.tol, k=self.k,
                                  radii=self.radii,
                                  newton_options=dict(rtol=self.newton_options.get(
-                                     "rtol", self.options.rtol)), options=self.options)
+                                     "rtol", self.options.rtol)), options=self.options,
+                                 negative_unstable=negative)
         except NewtonFailure as err:
             log.warning("follow: onset bisection stopped (%s); the bracket is the steps' "
                         "(%g, %g)", err, self.stable[0], delta)

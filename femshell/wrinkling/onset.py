@@ -1,4 +1,4 @@
-"""Stability along the axisymmetric path and the onset of wrinkling (bisection, m_c).
+"""Stability along the axisymmetric path and the onset of wrinkling (its bracket, m_c).
 
 Rule: a state is unstable when its reduced tangent has a negative eigenvalue (inertia) or it has
 left the axisymmetric branch (``asymmetry > FollowOptions.asymmetry_tol``).  Why: a damped
@@ -429,6 +429,112 @@ def _bracket_open(lo, hi, negative_hi, tol, pair_tol):
     return (negative_hi is None or negative_hi > 2) and hi - lo > pair_tol * hi
 
 
+def _count_line(points, p):
+    """``(δ_c, c)`` of ``N^p = c (δ - δ_c)`` through the first two ``(depth, N)`` points."""
+    (d1, n1), (d2, n2) = points[:2]
+    c = (n2 ** p - n1 ** p) / (d2 - d1)
+    return d1 - n1 ** p / c, c
+
+
+def onset_by_count(counts):
+    r"""``(δ_c, c, p)``: the onset depth, slope and exponent of the model ``N^p = c (δ - δ_c)``
+    through the two shallowest unstable axisymmetric states whose negative-eigenvalue counts
+    ``N`` grow; None without two such.
+
+    ``counts``: ``(depth, N)`` pairs, ``N > 0``.  ``p = 2`` unless a third such state lies
+    closer to the line with ``p = 1``.  Why: past the onset the unstable wave numbers fill the
+    band where ``δ_c(m) < δ``; near its minimum the neutral curve is a parabola in ``m``, so the
+    band's width, and ``N`` (two per ``m``, a ``cos / sin`` pair), grow as ``(δ - δ_c)^{1/2}``;
+    far from it the curve is nearly linear in ``m`` and ``N`` grows linearly."""
+    points = []
+    for d, n in sorted(counts):
+        if not points or n > points[-1][1]:
+            points.append((d, n))
+    if len(points) < 2:
+        return None
+    p = 2
+    if len(points) >= 3:
+        d3, n3 = points[2]
+        misfit = {q: abs(c * (d3 - r) - n3 ** q) / n3 ** q
+                  for q in (2, 1) for r, c in [_count_line(points, q)]}
+        p = min(misfit, key=misfit.get)
+    return (*_count_line(points, p), p)
+
+
+#: The count the guided trial aims at: one ``cos / sin`` pair unstable
+PAIR_COUNT = 2
+
+#: Guided trials in a row that may each leave more than half the bracket before a bisection
+STALLS = 2
+
+#: A guided trial this fraction of the bracket or less from an end is a midpoint instead
+EDGE_MARGIN = 0.01
+
+
+class OnsetBracket:
+    """The onset's depth bracket ``(lo, hi)`` being narrowed, and where its trials go.
+
+    ``lo`` is stable and axisymmetric, ``hi`` unstable; ``negative_hi`` is ``hi``'s
+    negative-eigenvalue count (None where unknown or where ``hi`` left the branch; 0 where it
+    left in a locked wave number), ``counts`` the ``(depth, N)`` of the unstable axisymmetric
+    depths seen.  :meth:`trial` gives the next depth, :meth:`stable`, :meth:`unstable` and
+    :meth:`departed` take its outcome; :meth:`is_open` says whether to go on
+    (:func:`_bracket_open`: ``tol`` and ``pair_tol`` relative).
+
+    Trial rule (``rule = "count"``, while fewer than :data:`STALLS` guided trials in a row left
+    more than half the bracket): where ``hi`` holds one ``cos / sin`` pair (``negative_hi`` 1 or
+    2), ``tol / 2`` below it, to close the bracket from below; else where the count model
+    (:func:`onset_by_count`) puts ``N = 2``, if that lies inside the bracket by more than
+    :data:`EDGE_MARGIN` of its width; else (and with ``rule = "bisection"``) the midpoint.
+    Why: the narrowing stops in the first pair's window, a bracket of width ``~2^p / c``, which
+    the model hits from brackets 100x wider; where ``N^p`` is convex in depth the model's onset lies above the
+    true one, and the guided trials close in from the unstable side."""
+
+    def __init__(self, lo, hi, tol, pair_tol, rule="count", counts=()):
+        self.lo, self.hi, self.tol, self.pair_tol, self.rule = lo, hi, tol, pair_tol, rule
+        self.negative_hi, self.counts = None, list(counts)
+        self.stalls, self.guided, self._width = 0, False, hi - lo
+
+    def is_open(self):
+        return _bracket_open(self.lo, self.hi, self.negative_hi, self.tol, self.pair_tol)
+
+    def trial(self):
+        """The next trial depth (module rule above)."""
+        lo, hi, tol = self.lo, self.hi, self.tol
+        self._width, self.guided = hi - lo, False
+        trial = None
+        if self.rule == "count" and self.stalls < STALLS:
+            if self.negative_hi is not None and 0 < self.negative_hi <= 2:
+                trial = hi - 0.5 * tol * hi
+            else:
+                model = onset_by_count(self.counts)
+                if model is not None:
+                    delta_c, c, p = model
+                    trial = delta_c + PAIR_COUNT ** p / c
+        margin = EDGE_MARGIN * (hi - lo)
+        if trial is not None and lo + margin < trial < hi - margin:
+            self.guided = True
+            return trial
+        return 0.5 * (lo + hi)
+
+    def _moved(self):
+        left_over = self.hi - self.lo > 0.5 * self._width
+        self.stalls = self.stalls + 1 if self.guided and left_over else 0
+
+    def stable(self, depth):
+        self.lo = depth
+        self._moved()
+
+    def unstable(self, depth, negative):
+        self.hi, self.negative_hi = depth, int(negative)
+        self.counts.append((depth, int(negative)))
+        self._moved()
+
+    def departed(self, depth, locked):
+        self.hi, self.negative_hi = depth, 0 if locked else None
+        self._moved()
+
+
 def _bisection_point(model, cons, delta, guess, newton_options, asymmetry_tol, options,
                      factor=None):
     """``(x, iterations, residual)`` at one trial depth: plain Newton from ``guess`` (its first
@@ -501,8 +607,9 @@ def _onset_of_bracket(model, at, bracket, axi_hi, departure, steps, k, radii, t0
 def locate_onset(model, constraints, pressurized_state, stable, unstable, previous=None,
                  kind="point", punch_radius=None, tol=1e-4, k=None, radii=None,
                  asymmetry_tol=None, pair_tol=None, newton_options=None,
-                 options: FollowOptions = FOLLOW_DEFAULTS):
-    r"""Bisect the depth between a stable axisymmetric equilibrium and an unstable state.
+                 options: FollowOptions = FOLLOW_DEFAULTS, negative_unstable=None):
+    r"""Narrow the depth bracket between a stable axisymmetric equilibrium and an unstable
+    state to the onset (trial depths by :class:`OnsetBracket`).
 
     Parameters
     ----------
@@ -532,6 +639,10 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
     newton_options : dict, optional
         For :func:`femshell.solve.newton.newton` (default ``rtol = options.rtol``).
     options : FollowOptions
+        Also ``onset_trials``: where the trial depths go (:class:`OnsetBracket`).
+    negative_unstable : int, optional
+        The negative-eigenvalue count of ``unstable`` where it is axisymmetric (its stability
+        check's), a first point of the count model.
 
     Returns
     -------
@@ -560,9 +671,14 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
         previous = None
     # (a path step's state: the rotation average only, see locked_harmonic_excess)
     axi_hi = (hi, x_hi) if axisymmetry_defect(model, x_hi) <= asymmetry_tol else None
-    departure, negative_hi, steps, kept = None, None, [], {}
-    while _bracket_open(lo, hi, negative_hi, tol, pair_tol):
-        mid = 0.5 * (lo + hi)
+    departure, steps, kept = None, [], {}
+    bracket = OnsetBracket(lo, hi, tol, pair_tol, options.onset_trials, counts=[
+        (hi, int(negative_unstable))] if axi_hi is not None and negative_unstable else [])
+    while bracket.is_open():
+        mid = bracket.trial()
+        log.debug("onset bracket [%.8g, %.8g], %s trial at %.8g (counts %s, stalls %d)",
+                  lo, bracket.hi, "guided" if bracket.guided else "midpoint", mid,
+                  bracket.counts, bracket.stalls)
         cons = at(mid)
         guess = _bracket_predictor(mid, lo, x_lo, previous, axi_hi)
         solved = _bisection_point(model, cons, mid, guess, newton_kw, asymmetry_tol, options,
@@ -573,15 +689,16 @@ def locate_onset(model, constraints, pressurized_state, stable, unstable, previo
         steps.append(rec)
         if rec["negative_eigenvalues"] == 0 and not left:
             previous, (lo, x_lo) = (lo, x_lo), (mid, solved[0])
+            bracket.stable(mid)
+        elif left:
+            departure = (mid, solved[0], guess, locked)
+            bracket.departed(mid, locked)
         else:
-            hi = mid
-            if left:
-                departure, negative_hi = (mid, solved[0], guess, locked), 0 if locked else None
-            else:
-                axi_hi, negative_hi = (mid, solved[0]), rec["negative_eigenvalues"]
+            axi_hi = (mid, solved[0])
+            bracket.unstable(mid, rec["negative_eigenvalues"])
     kept.clear()
-    return _onset_of_bracket(model, at, ((lo, x_lo), hi), axi_hi, departure, steps, k, radii,
-                             t0, options)
+    return _onset_of_bracket(model, at, ((lo, x_lo), bracket.hi), axi_hi, departure, steps, k,
+                             radii, t0, options)
 
 
 def find_onset(model, constraints, pressurized_state, delta_max, kind="point", punch_radius=None,
@@ -650,7 +767,8 @@ def find_onset(model, constraints, pressurized_state, delta_max, kind="point", p
                          previous=monitor.previous_stable, kind=kind, punch_radius=punch_radius,
                          tol=tol, k=monitor.k, radii=radii,
                          asymmetry_tol=monitor.asymmetry_tol, pair_tol=pair_tol,
-                         newton_options=newton_options, options=options)
+                         newton_options=newton_options, options=options,
+                         negative_unstable=path_steps[-1].get("negative_eigenvalues"))
     onset.steps = path_steps + onset.steps
     onset.wall_s = time.perf_counter() - t0
     return onset
