@@ -114,8 +114,9 @@ class NewtonOptions:
     factor_precision: str = "double"
     # direct: an iteration after an unshifted one first tries the chord step on that
     # iteration's factorization and keeps it where it cuts the residual to at most this
-    # fraction (and descends, no longer than the step before); 0: a fresh factorization always
-    chord_contraction: float = 0.25
+    # fraction (and descends, no longer than the step before); 0 (the default until measured
+    # on the paper runs): a fresh factorization always
+    chord_contraction: float = 0.0
     # a chain of chord steps goes on only while, at its measured rate, it reaches rtol in at
     # most this many more (else a fresh factorization: Newton's quadratic rate is cheaper)
     chord_run: int = 3

@@ -62,7 +62,7 @@ def test_chord_steps_reach_the_same_equilibrium_on_fewer_factorizations(cap_prob
     # to rtol: the energies agree to round-off and the states to the solve's conditioning
     problem, y0 = cap_problem
     plain = newton(problem, y0, rtol=1e-12, chord_contraction=0.0)
-    chord = newton(problem, y0, rtol=1e-12)
+    chord = newton(problem, y0, rtol=1e-12, chord_contraction=0.25)
     assert chord.residual <= 1e-12 and chord.stop_reason == "converged"
     assert chord.chord_steps >= 2 and plain.chord_steps == 0
     assert chord.factorizations < plain.factorizations

@@ -157,7 +157,7 @@ class SolverSpec:
     forcing_max: float = 1e-2
     krylov_max_iter: int = 15
     factor_precision: str = "double"
-    chord_contraction: float = 0.25
+    chord_contraction: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -346,11 +346,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                 "the kept (preconditioner) factorizations in double or single "
                                 "precision (PARDISO's iparm(28); SuperLU: double); the Krylov "
                                 "solve stays in double", choices=("double", "single")),
-        "chord_contraction": Key("float", "-", 0.25, "[0, 0.9]", "linear = direct: a damped-"
+        "chord_contraction": Key("float", "-", 0.0, "[0, 0.9]", "linear = direct: a damped-"
                                  "Newton iteration after an unshifted one first tries the "
                                  "chord step on that one's factorization, kept where it cuts "
-                                 "the residual to this fraction; 0: a fresh factorization "
-                                 "every iteration", lo=0, hi=0.9),
+                                 "the residual to this fraction (e.g. 0.25); 0: a fresh "
+                                 "factorization every iteration", lo=0, hi=0.9),
     },
     "outputs": {
         "stability": Key("bool", "-", False, "true | false", "stability check at every step"),
