@@ -277,9 +277,10 @@ class FollowOptions:
     # unstable: the neutral curve delta_c(m) is flat, the first m to cross is the critical one
     pair_tol: float = 1e-7
     # where the onset bracket's trial depths go: "count" aims at the first cos / sin pair's
-    # window by the negative-eigenvalue count N (N^2 grows linearly past the onset; bisection
-    # where that estimate is missing or did not halve the bracket), "bisection" halves always
-    onset_trials: str = "count"
+    # window by the negative-eigenvalue count N (N^2 grows linearly past the onset; midpoints
+    # where that estimate is missing or stalls), "bisection" (the default: on the default scene
+    # "count" took 8 trials for 11 but the same 24 factorizations) halves always
+    onset_trials: str = "bisection"
     # -- the switch and the kicks --------------------------------------------------------------
     # perturbations per step before a saddle is kept and reported ([wrinkling] max_kicks)
     max_kicks: int = 3

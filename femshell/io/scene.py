@@ -187,7 +187,7 @@ class Wrinkling:
     asymmetry_tol: float = 1e-8
     neutral_eigenvalue: float = 1e-10
     pair_tol: float = 1e-7
-    onset_trials: str = "count"
+    onset_trials: str = "bisection"
 
 
 @dataclass(frozen=True)
@@ -398,11 +398,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pair_tol": Key("float", "-", 1e-7, "[1e-12, 0.1]", "relative onset bracket down to "
                         "which the bisection goes on while more than one cos / sin pair is "
                         "unstable (the first m to cross is the critical one)", lo=1e-12, hi=0.1),
-        "onset_trials": Key("str", "-", "count", "count | bisection", "where the onset "
-                            "bracket's trial depths go: aimed at the first cos / sin pair by "
-                            "the negative-eigenvalue count (N^2 linear in delta past the "
-                            "onset; bisection where that fails), or halving always",
-                            choices=("count", "bisection")),
+        "onset_trials": Key("str", "-", "bisection", "bisection | count", "where the onset "
+                            "bracket's trial depths go: halving always, or aimed at the first "
+                            "cos / sin pair by the negative-eigenvalue count (N^2 linear in "
+                            "delta past the onset; midpoints where that fails)",
+                            choices=("bisection", "count")),
     },
     "dynamic": {
         "alpha": Key("float", "1/time", _DYNAMIC.alpha, "[0, 1e6]", "mass-proportional "
