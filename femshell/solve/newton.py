@@ -10,9 +10,9 @@ residual where the energy is flat to its round-off; and lowers the shift after a
 their measurements in ``docs/history/solve.md``.  With ``linear = "inexact"`` an iteration's
 system is solved instead by CG preconditioned with the last factorization, to the
 Eisenstat–Walker forcing term (:mod:`femshell.solve.krylov`), and refactorized only where that
-fails: the rules below are the same.  With ``linear = "direct"`` an iteration after an unshifted
-one first tries the chord step on that one's factorization (``chord_contraction``,
-:meth:`_Descent.chord`).
+fails: the rules below are the same.  With ``linear = "direct"`` and ``chord_contraction > 0``
+an iteration after an unshifted one first tries the chord step on that one's factorization
+(:meth:`_Descent.chord`).
 
 Stopping rules (:attr:`NewtonResult.stop_reason`), on the scaled residual ``r = ‖R‖ / R_ref``
 (``R_ref = problem.residual_scale``, else ``max(1, ‖R(y0)‖)``):

@@ -487,10 +487,10 @@ class OnsetBracket:
     (:func:`onset_by_count`) puts ``N = 2``, if that lies inside the bracket by more than
     :data:`EDGE_MARGIN` of its width; else (and with ``rule = "bisection"``) the midpoint.
     Why: the narrowing stops in the first pair's window, a bracket of width ``~2^p / c``, which
-    the model hits from brackets 100x wider; where ``N^p`` is convex in depth the model's onset lies above the
-    true one, and the guided trials close in from the unstable side."""
+    the model hits from brackets 100x wider; where ``N^p`` is convex in depth the model's onset
+    lies above the true one, and the guided trials close in from the unstable side."""
 
-    def __init__(self, lo, hi, tol, pair_tol, rule="count", counts=()):
+    def __init__(self, lo, hi, tol, pair_tol, rule=FOLLOW_DEFAULTS.onset_trials, counts=()):
         self.lo, self.hi, self.tol, self.pair_tol, self.rule = lo, hi, tol, pair_tol, rule
         self.negative_hi, self.counts = None, list(counts)
         self.stalls, self.guided, self._width = 0, False, hi - lo
