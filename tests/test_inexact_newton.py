@@ -51,20 +51,19 @@ def _path(scene, model, constraints, linear, **extra):
 
 @pytest.mark.parametrize("precision", ["double", "single"])
 def test_inexact_path_reaches_the_direct_equilibria(small_cap, precision):
-    """The same pressurized and indented states (to 5e-8 relative: both solves stop at the
-    scaled residual 1e-9, the direct one's chord steps just below it where Newton's quadratic
-    step overshot to ~1e-15; measured 1.3e-8), forces to 1e-6 and energies to 1e-9 relative,
-    with fewer factorizations: measured 16 direct (before its chord steps) against 4 inexact
-    (and ~80 CG iterations), the kept factors in double or in single precision."""
+    """The same pressurized and indented states (to 1e-8 relative; both solves stop at the
+    scaled residual 1e-9), forces to 1e-6 and energies to 1e-9 relative, with fewer
+    factorizations: measured 16 direct against 4 inexact (and ~80 CG iterations), the kept
+    factors in double or in single precision."""
     x_d, saved_d, fact_d, krylov_d = _path(*small_cap, "direct")
     x_i, saved_i, fact_i, krylov_i = _path(*small_cap, "inexact", factor_precision=precision)
     assert krylov_d == 0 and krylov_i > 0
     assert fact_i <= fact_d / 2
-    assert np.linalg.norm(x_i - x_d) <= 5e-8 * np.linalg.norm(x_d)
+    assert np.linalg.norm(x_i - x_d) <= 1e-8 * np.linalg.norm(x_d)
     assert len(saved_i) == len(saved_d) == 2
     for (rec_d, state_d), (rec_i, state_i) in zip(saved_d, saved_i):
         assert rec_i["delta"] == rec_d["delta"]
-        assert np.linalg.norm(state_i - state_d) <= 5e-8 * np.linalg.norm(state_d)
+        assert np.linalg.norm(state_i - state_d) <= 1e-8 * np.linalg.norm(state_d)
         assert rec_i["force"] == pytest.approx(rec_d["force"], rel=1e-6)
         assert rec_i["energy"] == pytest.approx(rec_d["energy"], rel=1e-9)
 

@@ -94,9 +94,7 @@ def test_tiny_cell_is_healthy(sm):
     # tau = 188, 2096 triangles, pressurize and indent to delta = 0.5: the bound is 1.5x the
     # force error of this coarse (level -2) mesh against the converged 1D solver, +2.04e-2
     row = sm.run_cell(sm.Cell("test", 188.0, depths=(0.5,)), wrinkles=False)
-    # (chord steps are iterations without a factorization of their own: no order between the
-    # two counts)
-    assert row["newton_iterations"] > 0 and row["factorizations"] > 0
+    assert row["newton_iterations"] > 0 and row["factorizations"] >= row["newton_iterations"]
     assert row["conditioning"]["inertia"][1] == 0       # a stable state
     assert_healthy(row, sm, force_tol=3e-2, pre_threshold=0.5)
 
