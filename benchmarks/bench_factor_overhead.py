@@ -42,23 +42,14 @@ from femshell.solve import linalg
 
 
 # --------------------------------------------------------------------------- the old path
-# Verbatim (but for names) from femshell/solve/linalg.py before the fused gather.
+# Verbatim (but for names) from femshell/solve/linalg.py before the fused gather; its
+# symmetry check is still the library's own (`linalg._check_symmetric`).
 
 def _old_as_square_csr(A):
     A = sp.csr_matrix(A, dtype=np.float64)
     if not A.has_sorted_indices:
         A = A.sorted_indices()
     return A
-
-
-def _old_check_symmetric(A, rtol=1e-10, seed=0):
-    rng = np.random.default_rng(seed)
-    x, y = rng.standard_normal((2, A.shape[0]))
-    Ax, Ay = A @ x, A @ y
-    scale = np.linalg.norm(y) * np.linalg.norm(Ax) + np.linalg.norm(x) * np.linalg.norm(Ay)
-    gap = abs(y @ Ax - x @ Ay)
-    if gap > rtol * scale:
-        raise ValueError(f"Matrix is not symmetric (relative asymmetry {gap / scale:.2e})")
 
 
 class _OldUpperMap:
@@ -117,7 +108,7 @@ def _old_solver_factorize(solver, B, stages=None):
     clock = [time.perf_counter()]
     B = _old_as_square_csr(B)
     clock.append(time.perf_counter())
-    _old_check_symmetric(B)
+    linalg._check_symmetric(B)     # (unchanged since: SuperLU's path still checks this way)
     clock.append(time.perf_counter())
     U = _old_upper_csr(B)
     clock.append(time.perf_counter())
