@@ -120,14 +120,15 @@ def path_label(run):
 def energy_above_lowest(rows):
     """Each row's energy above the lowest of the rows on the same mesh (triangles and
     ``[mesh]`` keys), in place under ``energy_above_lowest``: the census's ranking."""
+    def mesh_of(r):
+        return r["triangles"], tuple(sorted(r["mesh"].items()))
+
     lowest = {}
     for r in rows:
-        key = (r["triangles"], tuple(sorted(r["mesh"].items())))
         if np.isfinite(r["energy"]):
-            lowest[key] = min(lowest.get(key, np.inf), r["energy"])
+            lowest[mesh_of(r)] = min(lowest.get(mesh_of(r), np.inf), r["energy"])
     for r in rows:
-        key = (r["triangles"], tuple(sorted(r["mesh"].items())))
-        r["energy_above_lowest"] = r["energy"] - lowest.get(key, np.nan)
+        r["energy_above_lowest"] = r["energy"] - lowest.get(mesh_of(r), np.nan)
 
 
 def _inertia(step):
